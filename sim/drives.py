@@ -1,0 +1,102 @@
+"""Joint drives: a PI velocity loop around motor, gearbox and link, discretised exactly.
+
+Per joint, on the output shaft (inertia normalised to 1, so torques are in rad/s^2):
+
+    theta' = omega
+    omega' = Kp (r - omega) + Ki z + sigma w      (PI torque plus a disturbance torque w)
+    z'     = r - omega                            (the PI integrator: the drive's position hold)
+
+The reference r is the commanded velocity after the drive's acceleration limit; within one
+block of substeps it ramps linearly (first-order hold), and the disturbance is held constant
+over each substep (zero-order hold). For this linear system the matrix exponential gives the
+exact state at every substep, so one block of n substeps is a single matrix product instead
+of n small ones: this is what makes the offline simulation hundreds of times faster than real
+time while staying exact at the substep size.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.linalg import expm
+
+
+@dataclass(frozen=True)
+class DriveTuning:
+    """PI velocity loop of one drive, as closed-loop natural frequency and damping."""
+
+    bandwidth_hz: float = 20.0
+    damping: float = 0.8
+
+    @property
+    def gains(self) -> tuple[float, float]:
+        wn = 2.0 * math.pi * self.bandwidth_hz
+        return 2.0 * self.damping * wn, wn * wn  # Kp (1/s), Ki (1/s^2)
+
+
+def disturbance_sigma(tuning: DriveTuning, hold_std_rad: float, substep_s: float) -> float:
+    """Per-substep disturbance std that makes the drive's position hold jitter `hold_std_rad`.
+
+    theta/w = sigma / (s^2 + Kp s + Ki); for white noise of intensity q the stationary variance
+    is q / (2 Kp Ki), and a zero-order-held sample of std sigma has intensity sigma^2 h.
+    """
+    kp, ki = tuning.gains
+    return math.sqrt(2.0 * kp * ki * hold_std_rad * hold_std_rad / substep_s)
+
+
+def _substep_matrices(tuning: DriveTuning, sigma: float, h: float) -> np.ndarray:
+    """Rows of expm over one substep for the augmented state [theta, omega, z, r, rdot, w]."""
+    kp, ki = tuning.gains
+    A = np.zeros((6, 6))
+    A[0, 1] = 1.0
+    A[1, 1], A[1, 2], A[1, 3], A[1, 5] = -kp, ki, kp, sigma
+    A[2, 1], A[2, 3] = -1.0, 1.0
+    A[3, 4] = 1.0
+    return expm(A * h)[:3, :]  # (3, 6): next state from [s, r, rdot, w]
+
+
+class DriveBank:
+    """The four drives, advanced in blocks of equal substeps by precomputed lifted matrices."""
+
+    def __init__(self, tunings, sigmas, substep_s: float):
+        self.substep_s = substep_s
+        self._joints = len(tunings)
+        self._rows = [_substep_matrices(t, s, substep_s) for t, s in zip(tunings, sigmas)]
+        self._lifted: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+
+    def lifted(self, n: int) -> tuple[np.ndarray, np.ndarray]:
+        """Matrices for a block of n substeps with the reference ramping r0 -> r1.
+
+        Returns (theta_all, end): theta_all (n*J, inputs) gives the shaft angle of every joint at
+        every substep end (substep-major), end (3*J, inputs) the full state after the block. The
+        input vector is [s0 (3J, joint-major: theta, omega, z), r0 (J), r1 (J), w (n*J, substep-major)].
+        """
+        cached = self._lifted.get(n)
+        if cached is not None:
+            return cached
+        J = self._joints
+        n_in = 3 * J + 2 * J + n * J
+        theta_all = np.zeros((n * J, n_in))
+        end = np.zeros((3 * J, n_in))
+        h = self.substep_s
+        for j, R in enumerate(self._rows):
+            Phi, g_r, g_rd, g_w = R[:, :3], R[:, 3], R[:, 4], R[:, 5]
+            # State as an affine map of the inputs: S (3, n_in).
+            S = np.zeros((3, n_in))
+            S[:, 3 * j:3 * j + 3] = np.eye(3)
+            i_r0, i_r1 = 3 * J + j, 4 * J + j
+            for k in range(n):
+                frac = k / n
+                rdot = np.zeros(n_in)
+                rdot[i_r0], rdot[i_r1] = -1.0 / (n * h), 1.0 / (n * h)
+                r_k = np.zeros(n_in)
+                r_k[i_r0], r_k[i_r1] = 1.0 - frac, frac
+                w_k = np.zeros(n_in)
+                w_k[5 * J + k * J + j] = 1.0
+                S = Phi @ S + np.outer(g_r, r_k) + np.outer(g_rd, rdot) + np.outer(g_w, w_k)
+                theta_all[k * J + j] = S[0]
+            end[3 * j:3 * j + 3] = S
+        self._lifted[n] = (theta_all, end)
+        return theta_all, end
