@@ -1,4 +1,8 @@
-"""The `wingbox` command line."""
+"""The `wingbox` command line: serve (the default), bench, run.
+
+Each subcommand's arguments and work live in their own module, imported only when used, so
+`wingbox --help` stays fast.
+"""
 
 from __future__ import annotations
 
@@ -8,13 +12,16 @@ import sys
 
 
 def _bench(args) -> int:
+    if args.live:
+        from .live_bench import bench_live, format_live
+
+        figures = bench_live()
+        print(json.dumps(figures) if args.json else format_live(figures))
+        return 0
     from . import bench
 
     figures = bench.bench_core()
-    if args.json:
-        print(json.dumps(figures))
-    else:
-        print(bench.format_core(figures))
+    print(json.dumps(figures) if args.json else bench.format_core(figures))
     return 0
 
 
@@ -22,18 +29,26 @@ def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="wingbox", description="Operator console for the "
                                      "four-joint confined-space arm (inverse-Jacobian control).")
     sub = parser.add_subparsers(dest="command")
-    b = sub.add_parser("bench", help="print speed figures (controller, simulation)")
+
+    from .serve_cli import add_serve_parser
+    add_serve_parser(sub)
+
+    b = sub.add_parser("bench", help="print speed figures (controller, simulation, live loop)")
     b.add_argument("--json", action="store_true", help="print one JSON object")
+    b.add_argument("--live", action="store_true", help="measure the live control loop under load")
     b.set_defaults(func=_bench)
+
+    from .sequences.cli import add_run_parser
+    add_run_parser(sub)
     return parser
 
 
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
+    argv = sys.argv[1:] if argv is None else argv
+    if not argv or argv[0].startswith("-") and argv[0] not in ("-h", "--help"):
+        argv = ["serve", *argv]  # plain `wingbox` serves
     args = parser.parse_args(argv)
-    if not getattr(args, "func", None):
-        parser.print_help()
-        return 0
     return args.func(args)
 
 

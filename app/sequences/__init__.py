@@ -1,0 +1,1 @@
+"""The thesis's lab test sequences."""
