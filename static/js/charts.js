@@ -1,0 +1,121 @@
+// uPlot charts from a result's `charts` specs and `series` columns (app/sequences/base.py).
+// Columns are decimated to MAX_POINTS so a long run cannot swamp the page.
+
+import uPlot from "../vendor/uplot/uPlot.esm.js";
+import { el } from "./dom.js";
+
+const MAX_POINTS = 4000;
+const COLOURS = ["#1f5fa8", "#c2571a", "#2e7d32", "#8e3b9c", "#b8860b", "#00838f", "#6d4c41", "#c62828"];
+
+function decimate(cols) {
+  const n = cols[0].length;
+  if (n <= MAX_POINTS) return cols;
+  const stride = Math.ceil(n / MAX_POINTS);
+  return cols.map((c) => c.filter((_, i) => i % stride === 0));
+}
+
+function isSorted(xs) {
+  let last = -Infinity;
+  for (const x of xs) {
+    if (x == null) continue;
+    if (x < last) return false;
+    last = x;
+  }
+  return true;
+}
+
+function extent(values) {
+  let lo = Infinity, hi = -Infinity;
+  for (const v of values) if (v != null && Number.isFinite(v)) { if (v < lo) lo = v; if (v > hi) hi = v; }
+  return lo <= hi ? [lo, hi] : [0, 1];
+}
+
+function padded([lo, hi]) {
+  const pad = (hi - lo) * 0.05 || Math.abs(hi) * 0.05 || 1;
+  return [lo - pad, hi + pad];
+}
+
+const axisFont = '12px system-ui, sans-serif';
+
+export function drawChart(container, spec, series) {
+  const x = series[spec.x] ?? [];
+  let ys = spec.y.map((name) => series[name] ?? []);
+  if (spec.y_scale === "log") ys = ys.map((c) => c.map((v) => (v != null && v > 0 ? v : null)));
+  const labels = spec.y_labels ?? spec.y;
+  const scatter = spec.kind === "scatter" || !isSorted(x);
+  const [xs, ...cols] = decimate([x, ...ys]);
+
+  const figure = el("figure", { class: "chart" }, el("figcaption", {}, spec.title));
+  const plotBox = el("div", { class: "chart-plot", role: "img", "aria-label": `${spec.title}: ${spec.y_label} against ${spec.x_label}` });
+  figure.append(plotBox);
+  container.append(figure);
+
+  const width = Math.max(280, plotBox.clientWidth || container.clientWidth || 480);
+  let xRange = padded(extent(xs));
+  let yRange = padded(extent(cols.flat()));
+  if (spec.equal_axes) {
+    const half = Math.max(xRange[1] - xRange[0], yRange[1] - yRange[0]) / 2;
+    const cx = (xRange[0] + xRange[1]) / 2, cy = (yRange[0] + yRange[1]) / 2;
+    xRange = [cx - half, cx + half];
+    yRange = [cy - half, cy + half];
+  }
+  const opts = {
+    width,
+    height: spec.equal_axes ? Math.min(width, 360) : 260,
+    legend: { show: true },
+    cursor: { drag: { x: true, y: false } },
+    scales: {
+      x: { time: false, range: () => xRange },
+      y: spec.y_scale === "log" ? { distr: 3 } : { range: () => yRange },
+    },
+    axes: [
+      { label: spec.x_label, font: axisFont, labelFont: axisFont, stroke: "#39424e", grid: { stroke: "#e3e6ea" } },
+      { label: spec.y_label, font: axisFont, labelFont: axisFont, stroke: "#39424e", grid: { stroke: "#e3e6ea" }, size: 70 },
+    ],
+    series: [{ label: spec.x_label }],
+  };
+  let data;
+  if (scatter) {
+    // Points only, x unsorted allowed: uPlot's facet mode (mode 2) takes [x, y] per series.
+    opts.mode = 2;
+    opts.cursor = { show: false };
+    opts.legend = { show: true, live: false };
+    opts.series = [{}];
+    data = [null];
+    cols.forEach((c, i) => {
+      const px = [], py = [];
+      for (let k = 0; k < c.length; k++) if (c[k] != null && xs[k] != null) { px.push(xs[k]); py.push(c[k]); }
+      data.push([px, py]);
+      const colour = COLOURS[i % COLOURS.length];
+      opts.series.push({ label: labels[i], stroke: colour, fill: colour,
+        facets: [{ scale: "x", auto: false }, { scale: "y", auto: false }], paths: pointsPath(colour), points: { show: false } });
+    });
+  } else {
+    cols.forEach((_, i) => opts.series.push({ label: labels[i], stroke: COLOURS[i % COLOURS.length], width: 1.5,
+      points: { show: xs.length < 60 }, spanGaps: false }));
+    data = [xs, ...cols];
+  }
+  const plot = new uPlot(opts, data, plotBox);
+  const ro = new ResizeObserver(() => {
+    const w = Math.max(280, plotBox.clientWidth);
+    if (Math.abs(w - plot.width) > 4) plot.setSize({ width: w, height: spec.equal_axes ? Math.min(w, 360) : 260 });
+  });
+  ro.observe(plotBox);
+  return { plot, dispose: () => { ro.disconnect(); plot.destroy(); } };
+}
+
+// Draw facet-mode points as small squares (uPlot's core ships no scatter path builder).
+const pointsPath = (colour) => (u, seriesIdx) => {
+  const [px, py] = u.data[seriesIdx];
+  const size = 3 * devicePixelRatio;
+  const xs = u.scales.x, ys = u.scales.y;
+  const p = new Path2D();
+  for (let i = 0; i < px.length; i++) {
+    if (px[i] < xs.min || px[i] > xs.max || py[i] < ys.min || py[i] > ys.max) continue;
+    const cx = u.valToPos(px[i], "x", true), cy = u.valToPos(py[i], "y", true);
+    p.rect(cx - size / 2, cy - size / 2, size, size);
+  }
+  u.ctx.fillStyle = colour;
+  u.ctx.fill(p);
+  return null;
+};
