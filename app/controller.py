@@ -139,7 +139,10 @@ class ControllerSettings(BaseModel):
                                     description="Proportional gain of joint-level moves, 1/s")
     target_tolerance_in: float = Field(0.001, gt=0.0, le=1.0, allow_inf_nan=False, strict=True,
                                        description="Distance at which a Cartesian target counts as reached, inches")
-    joint_tolerance_deg: float = Field(0.001, gt=0.0, le=5.0, allow_inf_nan=False, strict=True,
+    # 0.005 deg is ~3 counts of joint 1 and ~11 of joints 2-4: a joint holding under its drive's
+    # jitter (up to ~4 counts std on joint 4) still counts as there. 0.001 deg was below one
+    # count of joint 1 (0.0015 deg), so a held joint flickered in and out of "reached".
+    joint_tolerance_deg: float = Field(0.005, gt=0.0, le=5.0, allow_inf_nan=False, strict=True,
                                        description="Angle at which a joint target counts as reached, degrees")
     singularity_slowdown_condition: float = Field(60.0, gt=1.0, allow_inf_nan=False, strict=True,
                                                   description="Condition number of J at which motion toward "
@@ -165,12 +168,42 @@ class ControllerSettings(BaseModel):
     @model_validator(mode="after")
     def _cross_field(self):
         if self.singularity_halt_condition <= self.singularity_slowdown_condition:
-            raise ValueError("singularity_halt_condition must exceed singularity_slowdown_condition")
+            raise ValueError(f"singularity_halt_condition ({self.singularity_halt_condition:g}) must exceed "
+                             f"singularity_slowdown_condition ({self.singularity_slowdown_condition:g})")
         return self
 
     @property
     def period_s(self) -> float:
         return 1.0 / self.loop_rate_hz
+
+
+def settings_from(values, base: ControllerSettings | None = None) -> ControllerSettings:
+    """Settings from a mapping of changes over `base` (defaults if None), refusing bad values as
+    InvalidInput naming the first offending field and its value.
+
+    Constructing ControllerSettings directly raises pydantic's ValidationError (a ValueError
+    too, which FastAPI turns into a 422 naming the field); everything else in the controller and
+    the cycle speaks InvalidInput, and this is the bridge between the two.
+    """
+    from pydantic import ValidationError
+
+    if isinstance(values, ControllerSettings):
+        return values
+    try:
+        merged = {**(base.model_dump() if base is not None else {}), **dict(values)}
+        return ControllerSettings(**merged)
+    except ValidationError as exc:
+        first = exc.errors()[0]
+        message = first["msg"].removeprefix("Value error, ")
+        if first["loc"]:
+            field = ".".join(str(part) for part in first["loc"])
+            message = f"{message} (got {first.get('input')!r})"
+        else:  # a rule across fields: its message starts with the field it blames, and the values
+            field = message.split(" ", 1)[0] if message.split(" ", 1)[0] in ControllerSettings.model_fields \
+                else "settings"
+        raise InvalidInput(field, message) from None
+    except TypeError as exc:
+        raise InvalidInput("settings", f"expected a mapping of setting names to values ({exc})") from None
 
 
 # -- pure helpers: one job each, each returns its result and what it did ----------------------------
@@ -422,7 +455,11 @@ class Controller:
         else:
             v = self.jog_velocity
             nominal = StatusCode.JOGGING
-        v, status = self.limit(q, v, condition, nominal, check_singularity=mode != "jog_joint")
+        # Only Cartesian commands invert J; joint-level moves and joint jogs are as safe at the
+        # stretched-out pose as anywhere (the thesis's baseline test starts there), so only
+        # velocity and joint position limits apply to them.
+        v, status = self.limit(q, v, condition, nominal,
+                               check_singularity=mode in ("cartesian", "jog_cartesian"))
         return ControlOutput(v, status, tip, condition, error, updated)
 
     def _cartesian_command(self, tip, J, e) -> tuple[Vec, bool]:

@@ -20,7 +20,7 @@ from sim.kinematics import DEG, JOINT_COUNT, ArmParameters, check_reachable
 from sim.lab import SimulatedLab
 
 from .controller import (ZERO4, ControlOutput, Controller, ControllerSettings, Status, StatusCode,
-                         check_joint_target)
+                         check_joint_target, settings_from)
 
 LoopMode = Literal["idle", "moving", "joint_moving", "jogging", "stopping", "estopped", "fault"]
 STOPPED_SPEED_RAD_S = 0.01 * DEG  # below this on every joint the arm counts as still
@@ -215,8 +215,10 @@ class ControlCycle:
         self.q_rad = self._prev_q = self._angles(self.counts)
         self.controller.stop()
 
-    def configure(self, settings: ControllerSettings) -> None:
-        self.controller.configure(settings)
+    def configure(self, settings) -> None:
+        """New controller settings: a ControllerSettings, or a mapping of changes to the current
+        ones (refused as InvalidInput naming the field)."""
+        self.controller.configure(settings_from(settings, self.controller.settings))
 
     def set_parameters(self, params: ArmParameters) -> None:
         self.controller.set_parameters(params)

@@ -123,6 +123,17 @@ class OfflineRunner:
         self.run(timeout_s, until=done)
         return settled
 
+    def start_at(self, pose_rad, timeout_s: float = 60.0) -> None:
+        """Zero the encoders at the true zero, then drive the joints to `pose_rad` and let them settle.
+
+        The way the thesis returns to a start pose (simple joint-level commands, 3.4.1). Raises
+        RuntimeError if the joints do not settle within `timeout_s` of simulated time.
+        """
+        self.zero_at_true_zero()
+        self.cycle.move_joints(pose_rad)
+        if not self.run_until_settled(timeout_s, codes=(StatusCode.JOINT_TARGET_REACHED,), hold_s=0.2):
+            raise RuntimeError(f"the joints did not settle at {pose_rad} within {timeout_s} s")
+
     def zero_at_true_zero(self) -> None:
         """Power the arm on at the true kinematic zero and zero the encoders there.
 

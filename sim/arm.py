@@ -85,7 +85,9 @@ class SimulatedArm:
         self._lower = p.joint_lower_rad
         self._upper = p.joint_upper_rad
         self._vmax = p.velocity_limit_rad_s
-        self._amax = p.accel_limit_rad_s2
+        # The reference ramps at the limit over the loop's worst-case acceleration gain, so the
+        # shaft itself never accelerates harder than the limit (see DriveTuning).
+        self._amax = tuple(a / t.acceleration_gain_bound for a, t in zip(p.accel_limit_rad_s2, cfg.drives))
         # State, joint-major: theta, omega, z per joint.
         self._state = np.zeros(3 * JOINT_COUNT)
         pose = finite_vector("power_on_pose_rad", cfg.power_on_pose_rad, JOINT_COUNT)

@@ -7,15 +7,18 @@ Per joint, on the output shaft (inertia normalised to 1, so torques are in rad/s
     z'     = r - omega                            (the PI integrator: the drive's position hold)
 
 The reference r is the commanded velocity after the drive's acceleration limit; within one
-block of substeps it ramps linearly (first-order hold), and the disturbance is held constant
-over each substep (zero-order hold). For this linear system the matrix exponential gives the
-exact state at every substep, so one block of n substeps is a single matrix product instead
-of n small ones: this is what makes the offline simulation hundreds of times faster than real
-time while staying exact at the substep size.
+block of substeps (one `step(dt)` call, up to 64 substeps) it ramps linearly from its value to
+the acceleration-limited command (first-order hold), and the disturbance is held constant over
+each substep (zero-order hold). For this linear system the matrix exponential gives the exact
+state at every substep, so one block of n substeps is a single matrix product instead of n
+small ones: this is what makes the offline simulation hundreds of times faster than real time.
+The result is exact for a given sequence of step() calls; chunking the same time differently
+changes only when a changed command's ramp ends (a hold at a steady command is identical).
 """
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 
@@ -34,6 +37,33 @@ class DriveTuning:
     def gains(self) -> tuple[float, float]:
         wn = 2.0 * math.pi * self.bandwidth_hz
         return 2.0 * self.damping * wn, wn * wn  # Kp (1/s), Ki (1/s^2)
+
+    @property
+    def acceleration_gain_bound(self) -> float:
+        """Worst-case ratio of shaft acceleration to reference acceleration.
+
+        The shaft's acceleration is the reference's acceleration through the closed loop
+        T(s) = (Kp s + Ki) / (s^2 + Kp s + Ki); for any bounded reference acceleration it stays
+        within the L1 norm of T's impulse response times that bound (1.37 at damping 0.8: a
+        single ramp start overshoots by ~18 %, alternating ones by more). The drive limits its
+        reference to the acceleration limit divided by this, so the shaft keeps to the limit.
+        """
+        return _impulse_l1_norm(self.damping)
+
+
+@functools.lru_cache(maxsize=16)
+def _impulse_l1_norm(damping: float) -> float:
+    """L1 norm of the impulse response of (2 z s + 1) / (s^2 + 2 z s + 1) (it does not depend on wn)."""
+    z = damping
+    t = np.linspace(0.0, 40.0 / z, 400_001)
+    if z < 1.0:
+        wd = math.sqrt(1.0 - z * z)
+        h = np.exp(-z * t) * (2.0 * z * np.cos(wd * t) + (1.0 - 2.0 * z * z) / wd * np.sin(wd * t))
+    else:  # no overshoot without oscillation worth modelling here: bound by direct integration
+        a = np.array([[0.0, 1.0], [-1.0, -2.0 * z]])
+        h = np.array([np.array([1.0, 2.0 * z]) @ expm(a * ti) @ np.array([0.0, 1.0]) for ti in t[::1000]])
+        t = t[::1000]
+    return float(np.sum(0.5 * (np.abs(h[1:]) + np.abs(h[:-1])) * np.diff(t)))
 
 
 def disturbance_sigma(tuning: DriveTuning, hold_std_rad: float, substep_s: float) -> float:

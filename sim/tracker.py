@@ -41,7 +41,7 @@ class LaserTracker:
 
     def measure(self, true_point, n: int = 1) -> np.ndarray:
         """n noisy measurements of a point that does not move; (n, 3) inches."""
-        if not (isinstance(n, int) and n >= 1):
+        if isinstance(n, bool) or not (isinstance(n, int) and n >= 1):
             raise InvalidInput("n", f"must be a positive whole number, got {n!r}")
         p = np.asarray(true_point, dtype=float)
         if not self._noisy:
