@@ -1,0 +1,128 @@
+"""WS /api/stream: state snapshots at the client's rate, and hold-to-run jogs over the socket.
+
+Server -> client: each state as a StateOut JSON object (as GET /api/state), `hz` times a second
+(`?hz=`, 1-100, default 30). Replies to client messages carry a "type" field: {"type": "ack",
+"mode": ..., "tick": ...} or {"type": "error", ...ErrorResponse}.
+Client -> server: {"type": "jog", ...the POST /api/jog body} (renew it within timeout_ms to keep
+moving) and {"type": "stop"}. A jog held over this socket stops the moment the socket closes.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import json
+import time
+
+from fastapi import APIRouter, Query, WebSocket, WebSocketDisconnect
+from pydantic import TypeAdapter, ValidationError
+
+from sim.errors import InvalidInput
+
+from ..cycle import CommandRefused, ControlCycle
+from ..live import LiveLoop
+from .deps import require_motion
+from .errors import error_body, find_non_finite, items_from_pydantic
+from .models import JogRequest
+from .motion import jog_command
+
+router = APIRouter(tags=["stream"])
+
+_jog_adapter: TypeAdapter = TypeAdapter(JogRequest)
+MAX_MESSAGE_BYTES = 64_000
+
+
+def _stop_if_jogging(c: ControlCycle) -> None:
+    if c.mode == "jogging":
+        c.stop()
+
+
+def _error(detail: str, field: str | None = None, items=None) -> str:
+    return json.dumps({"type": "error", **error_body(detail, field, items)})
+
+
+async def _handle(message: str, loop: LiveLoop, websocket: WebSocket) -> tuple[str, bool]:
+    """One client message -> (reply, whether it started or renewed a jog)."""
+    if len(message) > MAX_MESSAGE_BYTES:
+        return _error(f"message is over {MAX_MESSAGE_BYTES} bytes", "message"), False
+    bad = find_non_finite(message.encode())
+    if bad is not None:
+        return _error(f"{bad}: must be finite (NaN and Infinity are not numbers in JSON)", bad), False
+    try:
+        doc = json.loads(message)
+    except ValueError:
+        return _error("message is not JSON", "message"), False
+    if not isinstance(doc, dict) or doc.get("type") not in ("jog", "stop"):
+        return _error('expected {"type": "jog", ...} or {"type": "stop"}', "type"), False
+    kind = doc.pop("type")
+    try:
+        if kind == "stop":
+            fn, jogged = ControlCycle.stop, False
+        else:
+            require_motion(websocket)
+            fn, jogged = jog_command(_jog_adapter.validate_python(doc), loop.snapshot), True
+        future = loop.call(lambda c: (fn(c), (c.mode, loop.ticks_started))[1])
+        mode, tick = await asyncio.wait_for(asyncio.wrap_future(future), 1.0)
+    except ValidationError as exc:
+        items = items_from_pydantic(exc.errors(include_input=False))
+        return _error(f"{items[0].field}: {items[0].message}" if items[0].field else items[0].message,
+                      items[0].field, items), False
+    except InvalidInput as exc:
+        kind = "refused" if isinstance(exc, CommandRefused) else "invalid_input"
+        return _error(str(exc), exc.field), False
+    except asyncio.TimeoutError:
+        return _error("the control loop did not take the command in time"), False
+    return json.dumps({"type": "ack", "mode": mode, "tick": tick}), jogged
+
+
+@router.websocket("/api/stream")
+async def stream(websocket: WebSocket, hz: float = Query(30.0, ge=1.0, le=100.0, allow_inf_nan=False,
+                                                         description="States per second")) -> None:
+    loop: LiveLoop = websocket.app.state.loop
+    renderer = websocket.app.state.renderer
+    await websocket.accept()
+    jogged = False
+
+    async def send_states() -> None:
+        period = 1.0 / hz
+        next_at = time.monotonic()
+        last = None
+        while True:
+            data = renderer.render()
+            if data is not last:  # a new snapshot; at hz above the loop rate, never send one twice
+                await websocket.send_text(data.decode())
+                last = data
+            next_at += period
+            delay = next_at - time.monotonic()
+            if delay < -period:
+                next_at = time.monotonic()  # fell behind (a slow client): do not burst
+            await asyncio.sleep(max(delay, 0.0))
+
+    async def receive_commands() -> None:
+        nonlocal jogged
+        while True:
+            message = await websocket.receive_text()
+            reply, did_jog = await _handle(message, loop, websocket)
+            jogged = jogged or did_jog
+            await websocket.send_text(reply)
+
+    tasks = [asyncio.ensure_future(send_states()), asyncio.ensure_future(receive_commands())]
+    try:
+        await asyncio.wait(tasks, return_when=asyncio.FIRST_COMPLETED)
+    except (WebSocketDisconnect, RuntimeError):
+        pass
+    finally:
+        for task in tasks:
+            task.cancel()
+        for task in tasks:
+            try:
+                await task
+            except (asyncio.CancelledError, WebSocketDisconnect, RuntimeError, OSError):
+                pass
+            except Exception:  # noqa: BLE001 -- a closed socket can fail in many ways
+                pass
+        if jogged:
+            loop.call(_stop_if_jogging)  # the operator let go: stop now, not at the timeout
+        try:
+            await websocket.close()
+        except (RuntimeError, OSError):
+            pass

@@ -1,0 +1,90 @@
+"""The FastAPI app factory. Everything with a thread starts and stops in the lifespan.
+
+`create_app(settings)` builds the app; on startup the lifespan makes the simulated lab, the
+ControlCycle, the LiveLoop thread and (unless switched off) the viser view, and stores them on
+app.state; on shutdown it stops the view, then the loop, which stops the arm first. Nothing
+starts at import time. One process, one worker: several workers would mean several arms.
+"""
+
+from __future__ import annotations
+
+from contextlib import asynccontextmanager
+from pathlib import Path
+from typing import Callable
+
+from fastapi import FastAPI
+from fastapi.responses import FileResponse
+from fastapi.staticfiles import StaticFiles
+
+from sim.lab import SimulatedLab
+
+from .api import controller_settings, encoders, motion, path, state, stream, system
+from .api.errors import BodyGuard, error_json, install_error_handlers
+from .api.rendering import StateRenderer
+from .controller import ControllerSettings
+from .cycle import ControlCycle
+from .live import LiveLoop
+from .settings import ServiceSettings
+
+LabFactory = Callable[[ServiceSettings], SimulatedLab]
+
+
+def static_dir() -> Path:
+    """The browser console's files: app/static when installed, static/ in a checkout."""
+    installed = Path(__file__).resolve().parent / "static"
+    if (installed / "index.html").exists():
+        return installed
+    return Path(__file__).resolve().parent.parent / "static"
+
+
+def default_lab(settings: ServiceSettings) -> SimulatedLab:
+    return SimulatedLab(seed=settings.seed)
+
+
+def create_app(settings: ServiceSettings | None = None, lab_factory: LabFactory = default_lab,
+               static: Path | None = None) -> FastAPI:
+    settings = settings or ServiceSettings.from_env()
+    static = static or static_dir()
+
+    @asynccontextmanager
+    async def lifespan(app: FastAPI):
+        settings.data_dir.mkdir(parents=True, exist_ok=True)
+        lab = lab_factory(settings)
+        cycle = ControlCycle(lab, settings=ControllerSettings(loop_rate_hz=settings.rate_hz))
+        loop = LiveLoop(cycle, tracker_interval_s=settings.tracker_interval_s)
+        app.state.settings = settings
+        app.state.loop = loop
+        app.state.renderer = StateRenderer(loop)
+        app.state.viewer = None
+        loop.start()
+        try:
+            if settings.viewer:
+                from .viewer import ArmViewer
+
+                app.state.viewer = ArmViewer(loop, host=settings.host, port=settings.viewer_port)
+                app.state.viewer.start()
+            yield
+        finally:
+            if app.state.viewer is not None:
+                app.state.viewer.stop()
+            loop.stop()  # controlled stop, zero velocity, then the thread ends
+
+    app = FastAPI(title="Wingbox console", version="0.1.0", lifespan=lifespan,
+                  description="Operator console of the four-joint confined-space arm under inverse-Jacobian "
+                              "control. Lengths in inches, angles in degrees, joints numbered 1-4. Every "
+                              "error answer is an ErrorResponse.")
+    app.state.settings = settings
+    install_error_handlers(app)
+    app.add_middleware(BodyGuard)
+    for module in (system, state, motion, encoders, controller_settings, path, stream):
+        app.include_router(module.router)
+
+    @app.get("/", include_in_schema=False)
+    async def console_page():
+        index = static / "index.html"
+        if not index.exists():
+            return error_json(404, f"the browser console is not installed ({index} is missing)")
+        return FileResponse(index)
+
+    app.mount("/static", StaticFiles(directory=static, check_dir=False), name="static")
+    return app
