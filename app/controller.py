@@ -155,6 +155,11 @@ class ControllerSettings(BaseModel):
     joint_decel_deg_s2: float = Field(40.0, gt=0.0, le=60.0, allow_inf_nan=False, strict=True,
                                       description="Deceleration the controller plans with before a joint "
                                                   "limit, degrees per second squared")
+    joint_accel_limit_deg_s2: float = Field(40.0, gt=0.0, le=60.0, allow_inf_nan=False, strict=True,
+                                            description="Largest change of a joint's velocity command, degrees "
+                                                        "per second squared: the whole vector is scaled to keep "
+                                                        "it, so the tip starts off along its line (at most the "
+                                                        "drives' 60)")
 
     @field_validator("joint_velocity_limits_deg_s", mode="before")
     @classmethod
@@ -310,6 +315,36 @@ def scale_for_joint_limits(q: Vec, v: Vec, lower: Vec, upper: Vec, decel_rad_s2:
     return (v[0] * scale, v[1] * scale, v[2] * scale, v[3] * scale), scale, joint
 
 
+def scale_for_acceleration(v: Vec, previous: Vec, max_change: float) -> tuple[Vec, float]:
+    """Scale the whole vector so no joint's command changes by more than `max_change` per tick.
+
+    Each drive limits its own acceleration; left to them, a joint that must speed up more than
+    the others lags, and the tip leaves the line it was sent along. Scaling the whole vector by
+    the largest s in [0, 1] with |s v_i - previous_i| <= max_change for every joint keeps the
+    direction. Only speeding up is restricted: if no such s exists (a slow-down or reversal the
+    limits below asked for), v is returned unscaled and the drives' own limits apply.
+    """
+    lo, hi = 0.0, 1.0
+    for i in range(4):
+        vi, pi = v[i], previous[i]
+        if vi > 0.0:
+            a, b = (pi - max_change) / vi, (pi + max_change) / vi
+        elif vi < 0.0:
+            a, b = (pi + max_change) / vi, (pi - max_change) / vi
+        elif abs(pi) <= max_change:
+            continue
+        else:
+            return v, 1.0
+        if a > lo:
+            lo = a
+        if b < hi:
+            hi = b
+    if hi >= 1.0 or lo > hi:
+        return v, 1.0
+    s = hi
+    return (v[0] * s, v[1] * s, v[2] * s, v[3] * s), s
+
+
 def scale_for_singularity(params: ArmParameters, q: Vec, v: Vec, condition: float, slowdown: float,
                           halt: float, probe_s: float = 0.02) -> tuple[Vec, float]:
     """Slow motion toward the stretched-out singularity, never motion away from it.
@@ -363,6 +398,7 @@ class Controller:
         self._held_velocity: Vec = ZERO4
         self._p_at_update: Vec | None = None
         self.jacobian_updates = 0
+        self.last_velocity: Vec = ZERO4  # the previous update's command, for the acceleration limit
 
     def _prepare(self) -> None:
         s, p = self.settings, self.params
@@ -371,6 +407,7 @@ class Controller:
         self._decel = s.joint_decel_deg_s2 * DEG
         self._rate_factor = s.gain * s.loop_rate_hz  # k / dt with dt the nominal period
         self._joint_tol = s.joint_tolerance_deg * DEG
+        self._max_change = s.joint_accel_limit_deg_s2 * DEG * s.period_s
 
     # -- configuration (between ticks) --
     def configure(self, settings: ControllerSettings) -> None:
@@ -415,6 +452,7 @@ class Controller:
 
     def stop(self) -> None:
         """Drop the target and any jog; the next update commands zero velocity."""
+        self.last_velocity = ZERO4
         self.mode = "idle"
         self.target_in = None
         self.joint_target_rad = None
@@ -435,6 +473,7 @@ class Controller:
         error = None
         updated = False
         if mode == "idle":
+            self.last_velocity = ZERO4
             return ControlOutput(ZERO4, Status.of(StatusCode.IDLE), tip, condition, None, False)
         if mode == "cartesian":
             target = self.target_in
@@ -460,6 +499,7 @@ class Controller:
         # velocity and joint position limits apply to them.
         v, status = self.limit(q, v, condition, nominal,
                                check_singularity=mode in ("cartesian", "jog_cartesian"))
+        self.last_velocity = v
         return ControlOutput(v, status, tip, condition, error, updated)
 
     def _cartesian_command(self, tip, J, e) -> tuple[Vec, bool]:
@@ -498,6 +538,7 @@ class Controller:
             if s_sing < 1.0:
                 status = Status.of(StatusCode.HALT_FOR_SINGULARITY if s_sing == 0.0
                                    else StatusCode.DECELERATE_FOR_SINGULARITY)
+        v, _ = scale_for_acceleration(v, self.last_velocity, self._max_change)
         v, s_lim, joint = scale_for_joint_limits(q, v, self._soft_lower, self._soft_upper, self._decel)
         if joint is not None:
             status = Status.of(StatusCode.HALT_FOR_JOINT_LIMIT if s_lim == 0.0

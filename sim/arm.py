@@ -210,6 +210,24 @@ class SimulatedArm:
         self._count_base = list(self._raw_counts())
         self.at_hard_stop = [False] * JOINT_COUNT
 
+    def place_at(self, pose_rad) -> None:
+        """Put the shafts at rest at `pose_rad`, the encoders counting on from where they were.
+
+        A test shortcut for a long joint move that has settled: unlike power_on_at, the encoder
+        zero is kept, so counts read the new pose relative to it.
+        """
+        pose = finite_vector("pose_rad", pose_rad, JOINT_COUNT)
+        for j in range(JOINT_COUNT):
+            if not self._lower[j] <= pose[j] <= self._upper[j]:
+                raise InvalidInput(f"pose_rad[{j}]", f"{pose[j]!r} rad is beyond joint {j + 1}'s hard limits")
+        self._state[:] = 0.0
+        self._state[0::3] = pose
+        self._theta = list(pose)
+        self._ref = [0.0] * JOINT_COUNT
+        self._command = [0.0] * JOINT_COUNT
+        self._link = list(pose)
+        self.at_hard_stop = [False] * JOINT_COUNT
+
     # -- truth, for the simulated tracker and for tests (the controller never calls these) ---
     @property
     def shaft_angles_rad(self) -> tuple[float, ...]:

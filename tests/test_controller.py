@@ -10,7 +10,7 @@ from pydantic import ValidationError
 
 from app.controller import (STATUS_MESSAGES, Controller, ControllerSettings, StatusCode, check_joint_target,
                             damped_least_squares_direction, kinematic_step, least_squares_direction,
-                            scale_for_joint_limits, scale_for_singularity, scale_to_velocity_limits,
+                            scale_for_acceleration, scale_for_joint_limits, scale_for_singularity, scale_to_velocity_limits,
                             settings_from, soft_limits_rad, transpose_direction)
 from sim.errors import InvalidInput
 from sim.kinematics import DEG, NOMINAL, condition_number, tip_and_jacobian, tip_position
@@ -27,6 +27,13 @@ BEND = (0.0, 0.05, -0.10, 0.0)
 
 def J_at(q):
     return tip_and_jacobian(NOMINAL, q)[1]
+
+
+def steady(c: Controller, q, ticks: int = 60):
+    """The command once the per-tick acceleration ramp is over, at a fixed pose."""
+    for i in range(ticks):
+        out = c.update(0.01 * i, 0.01, q)
+    return out
 
 
 def test_fixed_poses_are_where_the_tests_assume():
@@ -88,6 +95,35 @@ def test_scale_to_velocity_limits_keeps_the_direction():
     assert v == pytest.approx((0.1, -0.1, 0.1 / 3, 0.0))
     v, s = scale_to_velocity_limits((0.05, -0.1, 0.0, 0.2), limits)
     assert s == 1.0 and v == (0.05, -0.1, 0.0, 0.2)
+
+
+def test_scale_for_acceleration_ramps_along_the_direction_and_never_blocks_a_slow_down():
+    step = 0.01
+    # From rest, the joint that must change most sets the scale: the vector ramps, direction kept.
+    v, s = scale_for_acceleration((0.2, -0.05, 0.1, 0.0), (0.0,) * 4, step)
+    assert s == pytest.approx(0.05) and v == pytest.approx((0.01, -0.0025, 0.005, 0.0))
+    # Already at speed along the same direction: unchanged.
+    assert scale_for_acceleration((0.2, -0.05, 0.1, 0.0), (0.195, -0.049, 0.098, 0.0), step)[1] == 1.0
+    # Speeding up along the direction in steps no larger than the limit.
+    v, s = scale_for_acceleration((0.2, 0.0, 0.0, 0.0), (0.1, 0.0, 0.0, 0.0), step)
+    assert v == pytest.approx((0.11, 0.0, 0.0, 0.0))
+    # A slow-down or reversal that asks for more than the limit is passed through untouched:
+    # the joint-limit and singularity scalings must always be able to stop the arm.
+    assert scale_for_acceleration((0.0, 0.0, 0.0, 0.0), (0.2, 0.0, 0.0, 0.0), step) == ((0.0,) * 4, 1.0)
+    assert scale_for_acceleration((-0.1, 0.0, 0.0, 0.0), (0.1, 0.0, 0.0, 0.0), step)[1] == 1.0
+    # A joint that must stop while another starts: no common scale exists, so unscaled.
+    assert scale_for_acceleration((0.0, 0.2, 0.0, 0.0), (0.2, 0.0, 0.0, 0.0), step)[1] == 1.0
+
+
+def test_controller_limits_the_change_of_its_command_per_tick():
+    c = Controller(NOMINAL, ControllerSettings(joint_accel_limit_deg_s2=40.0))
+    c.jog_joint((0.0, 10 * DEG, 0.0, 0.0))
+    speeds = [c.update(0.01 * i, 0.01, AWAY).velocity_rad_s[1] for i in range(30)]
+    assert speeds[0] == pytest.approx(0.4 * DEG)
+    assert np.allclose(np.diff(speeds[:25]), 0.4 * DEG)
+    assert speeds[-1] == pytest.approx(10 * DEG)
+    c.stop()
+    assert c.update(0.3, 0.01, AWAY).velocity_rad_s == (0.0,) * 4  # a stop is immediate
 
 
 def test_scale_for_joint_limits_slows_only_joints_moving_toward_a_limit():
@@ -209,8 +245,12 @@ def test_large_errors_are_velocity_limited_along_the_same_joint_direction():
     c = Controller(NOMINAL, ControllerSettings())
     q = (0.3, 0.6, -0.9, 0.1)
     c.move_to((10.0, 8.0, 2.46))
-    out = c.update(0.0, 0.01, q)
+    first = c.update(0.0, 0.01, q)
+    out = steady(c, q)
     assert out.status.code == StatusCode.VELOCITY_LIMITED
+    # The first tick is the start of the acceleration ramp along the same direction.
+    assert np.allclose(np.array(first.velocity_rad_s) / np.linalg.norm(first.velocity_rad_s),
+                       np.array(out.velocity_rad_s) / np.linalg.norm(out.velocity_rad_s), atol=1e-12)
     assert max(abs(v) for v in out.velocity_rad_s) == pytest.approx(10 * DEG)
     raw = np.array(least_squares_direction(J_at(q), np.subtract((10.0, 8.0, 2.46), tip_position(NOMINAL, q))))
     assert np.allclose(np.array(out.velocity_rad_s) / np.linalg.norm(out.velocity_rad_s),
@@ -252,7 +292,7 @@ def test_spatial_policy_updates_only_after_the_interval_and_holds_what_it_says()
 def test_joint_moves_are_proportional_and_not_slowed_at_the_stretched_pose():
     c = Controller(NOMINAL, ControllerSettings(joint_gain_per_s=4.0))
     c.move_joints((22.5 * DEG, 0.0, 0.0, 0.0))
-    out = c.update(0.0, 0.01, (0.0, 0.0, 0.0, 0.0))  # the baseline test starts stretched out
+    out = steady(c, (0.0, 0.0, 0.0, 0.0))  # the baseline test starts stretched out
     assert out.status.code == StatusCode.VELOCITY_LIMITED
     assert out.velocity_rad_s == pytest.approx((10 * DEG, 0.0, 0.0, 0.0))
     out = c.update(0.0, 0.01, (22.5 * DEG - 0.01, 0.0, 0.0, 0.0))
@@ -263,9 +303,9 @@ def test_joint_moves_are_proportional_and_not_slowed_at_the_stretched_pose():
 def test_jogs_go_through_the_same_limits():
     c = Controller(NOMINAL, ControllerSettings())
     c.jog_joint((1.0, 0.0, 0.0, 0.0))
-    assert c.update(0.0, 0.01, AWAY).velocity_rad_s == pytest.approx((10 * DEG, 0.0, 0.0, 0.0))
+    assert steady(c, AWAY).velocity_rad_s == pytest.approx((10 * DEG, 0.0, 0.0, 0.0))
     c.jog_cartesian((50.0, 0.0, 0.0))
-    v = c.update(0.0, 0.01, AWAY).velocity_rad_s
+    v = steady(c, AWAY).velocity_rad_s
     assert max(abs(x) for x in v) == pytest.approx(10 * DEG)
     # Jogging joint 4 up into its limit: halted, and the status names the joint.
     c.jog_joint((0.0, 0.0, 0.0, 0.5))
