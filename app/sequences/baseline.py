@@ -10,7 +10,8 @@ as in the thesis.
 Summary: `mean_error_in` and `max_error_in` are the mean and largest distance from a measured
 point to its commanded point over every joint and angle; `std_in` is the repeatability, the
 mean over the (joint, angle) groups of the 3-D standard deviation of the group's points
-(sqrt(sx^2 + sy^2 + sz^2)). Per group figures are in `by_joint_angle` and in the series.
+(sqrt(sx^2 + sy^2 + sz^2)); `mean_xy_error_in` is the x-y part of the error, the one the thesis
+quotes. Per group figures are in `by_joint_angle` and in the series.
 """
 
 from __future__ import annotations
@@ -173,6 +174,7 @@ def _result(params: BaselineParams, rows) -> Result:
                             "3-D standard deviation (in)", kind="scatter",
                             y_labels=tuple(f"joint {j}" for j in joints), y_scale="log"))
     summary = {"mean_error_in": float(error_norm.mean()), "max_error_in": float(error_norm.max()),
+               "mean_xy_error_in": float(np.linalg.norm(error[:, :2], axis=1).mean()),
                "std_in": float(np.mean([g["std_in"] for g in groups])), "points": int(len(rows)),
                "by_joint_angle": groups,
                "thesis": {"error_in": [1e-3, 1e-2], "std_in": [1e-4, 1e-3]}}

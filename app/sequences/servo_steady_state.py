@@ -6,7 +6,7 @@ controller still running, the tracker takes a point at the tool tip every 2 s, 5
 
 The thesis let the arm servo for over an hour first to be sure it had settled. The simulated
 approach is exponential with a time constant of 1 / (gain x loop rate) = 1 s at the defaults, so
-`settle_s` (60 s) leaves nothing of the approach; raise it to hold longer.
+`settle_s` (30 s) leaves nothing of the approach; raise it to hold longer.
 """
 
 from __future__ import annotations
@@ -25,7 +25,7 @@ class ServoSteadyStateParams(SequenceParams):
     target_in: list[float] = Field([10.0, 8.0, 2.46], min_length=3, max_length=3,
                                    description="Target the tool tip holds, [x, y, z] inches (default: the first "
                                                "desired point of 3.4.2; the thesis does not give its own)")
-    settle_s: float = Field(60.0, ge=0.0, le=7200.0, allow_inf_nan=False,
+    settle_s: float = Field(30.0, ge=0.0, le=7200.0, allow_inf_nan=False,
                             description="Time to hold the target before the first point, seconds (thesis: over "
                                         "an hour; the simulated approach is settled in seconds)")
     interval_s: float = Field(2.0, gt=0.0, le=600.0, allow_inf_nan=False,

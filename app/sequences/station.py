@@ -300,7 +300,8 @@ class OfflineStation(Station):
     def _advance(self, seconds, until=None) -> bool:
         dt = self.cycle.period_s
         n = int(math.ceil(seconds / dt - 1e-9))
-        tick, cycle, token = self.runner.tick, self.cycle, self.cancel_token
+        cycle, lab, token = self.cycle, self.lab, self.cancel_token
+        cycle_tick, lab_step = cycle.tick, lab.step
         every = self.check_every_ticks
         if until is not None:
             s = self.state()
@@ -308,7 +309,8 @@ class OfflineStation(Station):
             if until(s):
                 return True
         for i in range(1, n + 1):
-            tick()
+            cycle_tick(lab.time_s, dt)  # OfflineRunner.tick, inlined: this loop is the offline hot path
+            lab_step(dt)
             if cycle.mode in ABORT_MODES:
                 self._check_abort(self.state())
             if i % every == 0 or i == n:
