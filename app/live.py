@@ -176,6 +176,7 @@ class LiveLoop:
         self._clock = clock
         self._sleep = sleep
         self._queue: queue.SimpleQueue[_Command] = queue.SimpleQueue()
+        self._resolved: list = []  # (future, result, exception) of this tick's commands
         self._thread: threading.Thread | None = None
         self._running = False
         self.ticks_started = 0  # incremented at the start of each tick, before its commands run
@@ -210,7 +211,8 @@ class LiveLoop:
         """Run fn(cycle) on the control thread between two ticks; the future gets its result.
 
         fn runs after the lab has been advanced and before the tick's read(), so a command
-        takes effect in the same tick. It must be quick (well under a period): no sleeping, no
+        takes effect in the same tick; the future is resolved once that tick's snapshot is
+        published, so `snapshot` then shows the command's effect. It must be quick (well under a period): no sleeping, no
         I/O, no IK searches. Its exception (InvalidInput, CommandRefused, ...) is set on the
         future and the loop carries on. A future cancelled before its turn is never run, so a
         caller that gives up waiting (future.cancel()) knows the command was not applied if the
@@ -369,9 +371,13 @@ class LiveLoop:
         except Exception as exc:  # noqa: BLE001 -- the loop must survive anything in a tick
             self._fault(f"Exception in the control loop: {type(exc).__name__}: {exc}. The arm was "
                         "stopped; reset to continue.", start)
+        finally:
+            if self._resolved:
+                self._resolve()
 
     def _drain(self) -> None:
         get = self._queue.get_nowait
+        done = self._resolved
         while True:
             try:
                 cmd = get()
@@ -380,10 +386,21 @@ class LiveLoop:
             if not cmd.future.set_running_or_notify_cancel():
                 continue  # the caller gave up before its turn: never applied
             try:
-                cmd.future.set_result(cmd.fn(self.cycle))
+                done.append((cmd.future, cmd.fn(self.cycle), None))
             except BaseException as exc:  # noqa: BLE001 -- handed to the caller
                 self.command_errors += 1
-                cmd.future.set_exception(exc)
+                done.append((cmd.future, None, exc))
+
+    def _resolve(self) -> None:
+        """Resolve this tick's command futures, after its snapshot is out: a caller that reads
+        the state once its future is done sees the command's effect."""
+        done = self._resolved
+        for future, result, exc in done:
+            if exc is None:
+                future.set_result(result)
+            else:
+                future.set_exception(exc)
+        done.clear()
 
     def _fault(self, message: str, start: float) -> None:
         cycle = self.cycle

@@ -59,15 +59,18 @@ ERROR_RESPONSES: dict[int | str, dict[str, Any]] = {
 }
 
 
+UNION_TAGS = ("cartesian", "joint")  # the jog body's discriminator values, which pydantic puts in loc
+
+
 def field_name(loc) -> str | None:
     """('body', 'target_in', 2) -> 'target_in[2]'; ('query', 'hz') -> 'hz'."""
     parts = [p for p in loc if p not in ("body", "query", "path", "header")]
+    if len(parts) > 1 and parts[0] in UNION_TAGS:
+        parts = parts[1:]
     out = ""
     for p in parts:
         if isinstance(p, int):
             out += f"[{p}]"
-        elif p.startswith(("function-", "tagged-union[")) or p in ("cartesian", "joint") and out == "":
-            continue  # pydantic's names for union branches, not fields
         else:
             out += f".{p}" if out else str(p)
     return out or None
@@ -92,7 +95,16 @@ def items_from_pydantic(errors) -> list[ErrorItem]:
         if isinstance(ctx_error, InvalidInput):  # raised inside a validator: keep its own field
             items.append(ErrorItem(field=ctx_error.field, message=str(ctx_error), type="invalid_input"))
             continue
-        items.append(ErrorItem(field=field_name(err.get("loc", ())), message=msg, type=err.get("type", "invalid")))
+        kind = err.get("type", "invalid")
+        if kind == "json_invalid":  # loc holds the character position, not a field
+            position = [p for p in err.get("loc", ()) if isinstance(p, int)]
+            where = f" at character {position[0]}" if position else ""
+            items.append(ErrorItem(field=None, message=f"the body is not valid JSON{where}", type=kind))
+            continue
+        field = field_name(err.get("loc", ()))
+        if kind == "union_tag_invalid" or kind == "union_tag_not_found":
+            field = str((err.get("ctx") or {}).get("discriminator", "mode")).strip("'")
+        items.append(ErrorItem(field=field, message=msg, type=kind))
     return items
 
 
@@ -209,9 +221,9 @@ class BodyGuard:
         if body:
             path = find_non_finite(body)
             if path is not None:
-                detail = f"{path}: must be finite (NaN and Infinity are not numbers in JSON)"
+                detail = f"{path}: must be a finite number"
                 await _send_json(send, 422, error_body(detail, path, [
-                    ErrorItem(field=path, message="must be finite (not NaN or infinite)", type="non_finite")]))
+                    ErrorItem(field=path, message="must be a finite number", type="non_finite")]))
                 return
         replayed = False
 

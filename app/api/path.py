@@ -13,7 +13,7 @@ router = APIRouter(prefix="/api/path", tags=["path"], responses=ERROR_RESPONSES)
 
 
 @router.get("", response_model=PathOut, summary="The traced tool-tip path (FK and tracker), oldest first")
-def get_path(loop: LoopDep, last: int = Query(PATH_CAPACITY, strict=True, ge=1, le=PATH_CAPACITY,
+def get_path(loop: LoopDep, last: int = Query(PATH_CAPACITY, ge=1, le=PATH_CAPACITY,
                                                description="Return at most this many of the newest points")) -> PathOut:
     fk = loop.fk_path.read(last)
     tracker = loop.tracker_path.read(last)

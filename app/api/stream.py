@@ -46,7 +46,7 @@ async def _handle(message: str, loop: LiveLoop, websocket: WebSocket) -> tuple[s
         return _error(f"message is over {MAX_MESSAGE_BYTES} bytes", "message"), False
     bad = find_non_finite(message.encode())
     if bad is not None:
-        return _error(f"{bad}: must be finite (NaN and Infinity are not numbers in JSON)", bad), False
+        return _error(f"{bad}: must be a finite number", bad), False
     try:
         doc = json.loads(message)
     except ValueError:
