@@ -182,7 +182,8 @@ class Station(ABC):
 
     def reference_nest_points(self) -> dict[str, tuple[float, float, float]]:
         """The nest points stored at the kinematic zero, once, with the angle bar (3.2.3)."""
-        return self._do(lambda c: angle_bar_points(c.lab.arm.config))
+        config = self._do(lambda c: c.lab.arm.config)  # computed here, not on the control thread
+        return angle_bar_points(config)
 
     def wait(self, seconds: float) -> None:
         if not (math.isfinite(seconds) and seconds >= 0):

@@ -43,6 +43,7 @@ class TrackerNoise(Sequence):
             chunks.append(station.measure(n))
             taken += n
             progress(taken / params.points, f"{taken} of {params.points} tracker points")
+        station.place_smr("tip")  # back where the console's tracker view expects it
         points = np.vstack(chunks)
         mean = points.mean(axis=0)
         dev = points - mean
