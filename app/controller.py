@@ -14,14 +14,23 @@ interval since the last update. Between updates the controller holds either
 Holding the whole velocity command is what reproduces the thesis's bounce (Figure 3.17): the
 tip keeps its last velocity through the target until it has travelled another interval, then
 turns back, so it hovers around the target at an amplitude that grows with the interval.
-Holding only the inverse keeps the error feedback alive every tick and converges (see the
-spatial_update sequence and the README for the run that shows it); "velocity" is the default
-for the spatial policy.
+Holding only the inverse keeps the error feedback alive every tick and converges. Verified by
+simulation on the ideal arm (a 3.9 in move, gains 0.01 and 0.03, intervals 0.006 to 6 in; the
+figures are in the README and tests/test_offline.py checks them): holding the velocity, the tip
+still wanders 3e-3 / 4e-2 / 0.35 / 1.7 / 2.7 in from the target after 50 s at intervals of
+0.006 / 0.05 / 0.5 / 2 / 6 in, while holding the inverse it settles to ~1e-4 in (the encoder
+resolution) at every interval. Line tracking on the way stays within ~0.04 in up to 0.5 in,
+as the thesis found. So "velocity" is what the thesis ran, and the default for the spatial
+policy.
 
 Limits: every velocity, from a Cartesian move, a joint move or a jog, goes through the same
 pure helpers below: joint velocity limits scale the whole vector (so the Cartesian direction
-is kept), joints decelerate before their position limits, and the arm slows approaching the
-stretched-out singularity (but never when moving away from it, so it can always be jogged out).
+is kept), so does the per-tick change of the command (joint_accel_limit_deg_s2; left to the
+drives' own per-joint acceleration limits, the joint that must speed up most lags and the tip
+leaves its line by ~2 % of a 4 in move), joints decelerate before their position limits, and
+Cartesian commands slow approaching the stretched-out singularity (but never when moving away
+from it, so the arm can always be jogged out; joint-level commands do not invert J and are not
+slowed there).
 """
 
 from __future__ import annotations

@@ -52,13 +52,22 @@ class ArmConfig:
 
     @classmethod
     def lab(cls, seed: int = 0, **overrides) -> "ArmConfig":
-        """The lab's arm: its error budget matches the thesis's in magnitude (Tables 3.1-3.2, 3.3.3)."""
+        """The lab's arm: its error budget matches the thesis's in magnitude (Tables 3.1-3.2, 3.3.3).
+
+        Measured offline (tests/test_offline.py, README "Simulated lab and controller"): servo
+        steady state ~1.4e-4 / 2.5e-4 / 0.9e-4 in std at the tip (Table 3.2: 3.4e-4 / 1.8e-4 /
+        1.2e-4); baseline joint moves 1e-3..2e-2 in error, 1e-4..5e-4 in std (3.3.3); field of
+        motion ~1e-2 in before calibration. Most of that is the perturbed geometry (sigma
+        0.004 in), which a kinematic calibration can identify; the rest (sag, play, jitter)
+        leaves ~3e-4..7e-4 in with the true geometry. The sag is 1.5e-6 in/in^2 (6e-4 in at full
+        reach): 3e-6 left 1.2e-3 in of pose-dependent error no geometric calibration removes.
+        """
         rng = np.random.default_rng([seed, 0xA5])
         true = perturbed(NOMINAL, rng, length_sigma_in=0.004)
         pose = tuple(float(v) for v in rng.uniform(-3.0, 3.0, JOINT_COUNT) * DEG)
         base = cls(nominal=NOMINAL, true=true, power_on_pose_rad=pose,
                    hold_jitter_counts=(0.6, 1.5, 1.5, 4.0), hysteresis_rad=(1e-5,) * 4,
-                   sag_in_per_in2=3e-6)
+                   sag_in_per_in2=1.5e-6)
         return replace(base, **overrides)
 
     @classmethod

@@ -440,3 +440,71 @@ def test_start_at_drives_the_joints_to_the_pose():
     runner.start_at(START)
     assert np.allclose(runner.cycle.q_rad, START, atol=0.005 * DEG)
     assert all(runner.cycle.zeroed)
+
+
+# -- the error budget of issue 2 (order of magnitude, one seed each) ----------------------------------
+def test_servo_steady_state_std_is_of_the_order_of_table_3_2():
+    """3.3.2: hold a target under inverse-Jacobian control, then a tracker point every 2 s."""
+    runner = OfflineRunner(seed=0)
+    runner.start_at(START)
+    runner.cycle.move_to(tip_position(NOMINAL, runner.cycle.q_rad))
+    runner.run(60.0)
+    points = []
+    for _ in range(200):
+        runner.run(2.0)
+        points.append(runner.lab.measure(1)[0])
+    std = np.std(points, axis=0, ddof=1)
+    table_3_2 = np.array([3.39e-4, 1.837e-4, 1.187e-4])
+    assert np.all(std > 3e-5) and np.all(std < 1e-3), std  # ~1e-4 in per axis
+    assert np.all(np.abs(np.log10(std / table_3_2)) < 0.5), std  # within ~3x of each figure
+    tracker = np.array(runner.lab.tracker.noise_std_in)
+    assert np.all(std > 1.2 * tracker)  # the servo, not the tracker, dominates
+
+
+def baseline_errors(joint: int, reps: int, seed: int = 0):
+    """3.3.3: +22.5 / 0 / -22.5 / 0 deg on one joint; commanded point = nominal FK of the angles."""
+    runner = OfflineRunner(seed=seed)
+    runner.zero_at_true_zero()
+    errors = {22.5: [], 0.0: [], -22.5: []}
+    for _ in range(reps):
+        for angle in (22.5, 0.0, -22.5, 0.0):
+            q = [0.0] * 4
+            q[joint - 1] = angle * DEG
+            runner.cycle.move_joints(q)
+            assert runner.run_until_settled(20.0, codes=(StatusCode.JOINT_TARGET_REACHED,), hold_s=0.3)
+            errors[angle].append(runner.lab.measure(1)[0] - tip_position(NOMINAL, q))
+    return {a: np.array(e) for a, e in errors.items()}
+
+
+@pytest.mark.parametrize("joint", [1, 2])
+def test_baseline_joint_moves_err_1e_3_to_1e_2_with_std_1e_3_to_1e_4(joint):
+    for angle, e in baseline_errors(joint, reps=6).items():
+        error = np.linalg.norm(e.mean(axis=0))
+        std = e.std(axis=0, ddof=1)
+        assert 1e-3 <= error <= 3e-2, (angle, error)
+        assert np.all(std[:2] >= 3e-5) and np.all(std[:2] <= 3e-3), (angle, std)
+
+
+FAR_FIELD = [(18.5, 3.0, 2.46), (18.5, 0.0, 2.46), (18.5, -3.0, 2.46)]
+FIELD_START = (0.0, 45 * DEG, -90 * DEG, 0.0)
+
+
+def field_errors(seed: int, params=None) -> np.ndarray:
+    runner = OfflineRunner(seed=seed, params=params)
+    runner.start_at(FIELD_START)
+    out = []
+    for point in FAR_FIELD:
+        runner.cycle.move_to(point)
+        runner.run(25.0)
+        out.append(np.linalg.norm(runner.lab.measure(5).mean(axis=0) - point))
+    return np.array(out)
+
+
+def test_field_of_motion_error_is_1e_2_before_calibration_and_mostly_geometric():
+    before = field_errors(seed=0)
+    assert np.all(before > 3e-3) and np.all(before < 5e-2), before  # ~1e-2 in, as in 3.4.1
+    # With the true geometry in the controller (what a perfect kinematic calibration would give)
+    # only sag, play, jitter and tracker noise remain: under the 1e-3 in a later issue aims for.
+    after = field_errors(seed=0, params=ArmConfig.lab(0).true)
+    assert np.all(after < 1e-3), after
+    assert np.all(after < before / 10)
