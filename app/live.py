@@ -330,8 +330,8 @@ class LiveLoop:
             self._overrun_flags.data[i] = 1.0 if end > deadline else 0.0
             for ring in (self._lateness, self._compute, self._period, self._overrun_flags):
                 ring.total += 1
-            if end - deadline > period:  # a stall: skip the missed deadlines rather than burst
-                missed = math.floor((end - deadline) / period)
+            if end - deadline > period:  # a stall: resume on the grid after it rather than burst
+                missed = math.floor((end - deadline) / period) + 1
                 deadline += missed * period
                 self._skipped += missed
             prev_start, last_start = start, start

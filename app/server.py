@@ -68,6 +68,9 @@ def create_app(settings: ServiceSettings | None = None, lab_factory: LabFactory 
             if app.state.viewer is not None:
                 app.state.viewer.stop()
             loop.stop()  # controlled stop, zero velocity, then the thread ends
+            speeds = ", ".join(f"{abs(w) * 57.29577951308232:.3f}" for w in lab.arm.shaft_velocities_rad_s)
+            print(f"wingbox: arm stopped (velocity command zero; joint speeds {speeds} deg/s); "
+                  f"control loop ended after {loop.ticks_started} ticks", flush=True)
 
     app = FastAPI(title="Wingbox console", version="0.1.0", lifespan=lifespan,
                   description="Operator console of the four-joint confined-space arm under inverse-Jacobian "
