@@ -42,15 +42,24 @@ export function clearErrors(form) {
   for (const n of form.querySelectorAll("[aria-invalid]")) n.removeAttribute("aria-invalid");
 }
 
+/** "target_in[0]: must be finite" beside the target_in[0] field reads better without the name. */
+function stripField(message, field) {
+  const prefix = `${field}: `;
+  return field && message.startsWith(prefix) ? message.slice(prefix.length) : message;
+}
+
 /** Put each {field, message} beside its input, or in the form-level slot. */
 export function showErrors(form, errors, fallback) {
   clearErrors(form);
   const general = [];
-  for (const { field, message } of errors) {
+  for (let { field, message } of errors) {
+    message = stripField(message, field);
     const path = normalisePath(field);
     const input = path ? form.querySelector(`[data-path="${CSS.escape(path)}"]`) : null;
     if (input) {
       input.setAttribute("aria-invalid", "true");
+      const fold = input.closest("details");
+      if (fold) fold.open = true; // never leave a message hidden in a closed section
       const slot = document.getElementById(`${input.id}-err`);
       slot.textContent = slot.textContent ? `${slot.textContent}; ${message}` : message;
     } else {

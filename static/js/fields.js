@@ -18,18 +18,18 @@ export const snapshotFields = {
   tipTracker: (s) => vec(s.tool_tracker_in),
   target: (s) => vec(s.target_in),
   error: (s) => num(s.error_in),
-  condition: (s) => num(s.condition_number ?? s.singularity?.condition_number),
+  condition: (s) => num(s.condition_number),
   timing: (s) => {
-    const t = s.timing ?? s.loop ?? {};
+    const t = s.timing ?? {};
     return {
-      rateHz: num(t.rate_hz ?? t.loop_rate_hz ?? s.controller?.loop_rate_hz),
-      periodP50: num(t.period_p50_ms),
-      periodP99: num(t.period_p99_ms),
-      periodMax: num(t.period_max_ms),
-      latenessP99: num(t.lateness_p99_ms),
-      latenessMax: num(t.lateness_max_ms),
-      computeP50: num(t.compute_p50_ms),
-      computeP99: num(t.compute_p99_ms),
+      rateHz: num(t.rate_hz),
+      periodP50: num(t.period_ms_p50),
+      periodP99: num(t.period_ms_p99),
+      periodMax: num(t.period_ms_max),
+      latenessP99: num(t.lateness_ms_p99),
+      latenessMax: num(t.lateness_ms_max),
+      computeP50: num(t.compute_ms_p50),
+      computeP99: num(t.compute_ms_p99),
       overruns: num(t.overruns),
     };
   },

@@ -1,7 +1,9 @@
-// Hold-to-run jogging. While a button or key is held the jog is renewed every RENEW_MS; the server
-// stops the arm by itself 250 ms after the last renewal, so a crashed tab cannot leave it moving.
-// Release, pointer leaving the button, pointer cancel, window blur, the tab going hidden and a lost
-// stream all stop it at once with POST /api/stop.
+// Hold-to-run jogging. While a button or key is held the jog is renewed every RENEW_MS over the
+// stream's WebSocket ({"type": "jog", ...the POST /api/jog body}). The server stops the arm by
+// itself 250 ms after the last renewal, and at once if the socket closes, so a crashed tab cannot
+// leave it moving. Release, pointer leaving the button, pointer cancel, window blur, the tab going
+// hidden and a lost stream all stop it at once ({"type": "stop"}, or POST /api/stop without the
+// socket). One socket keeps jog and stop in order, which separate HTTP requests would not.
 
 import { api } from "./api.js";
 import { $, $$ } from "./dom.js";
@@ -41,19 +43,26 @@ function sameJog(a, b) {
 }
 
 export class JogPad {
-  constructor({ onMessage }) {
+  constructor({ stream, onMessage }) {
+    this.stream = stream;
     this.onMessage = onMessage;
     this.enabled = false;
     this.active = null; // {command, source, button}
     this.timer = 0;
-    this.inflight = null;
     this.speedIn = $("#jog-speed-in");
     this.speedDeg = $("#jog-speed-deg");
     this.buttons = $$("button.jog");
     for (const b of this.buttons) this.bindButton(b);
     window.addEventListener("keydown", (e) => this.onKeyDown(e));
     window.addEventListener("keyup", (e) => this.onKeyUp(e));
-    window.addEventListener("blur", () => this.stop("window lost focus"));
+    // Focus moving into the embedded 3D view blurs this window too. A held button still gets its
+    // pointerup here then, so only a key-held jog must stop (its keyup would go to the view).
+    window.addEventListener("blur", () => {
+      if (this.active?.source !== "pointer") { this.stop("window lost focus"); return; }
+      setTimeout(() => {
+        if (document.activeElement?.tagName !== "IFRAME") this.stop("window lost focus");
+      }, 0);
+    });
     document.addEventListener("visibilitychange", () => {
       if (document.visibilityState !== "visible") this.stop("tab hidden");
     });
@@ -101,14 +110,15 @@ export class JogPad {
 
   send() {
     const active = this.active;
-    if (!active || this.inflight) return; // a slow answer: skip a renewal rather than queue them
-    const p = api.post("/api/jog", active.body).catch((err) => {
-      if (this.active === active) {
-        this.onMessage(err.message);
-        this.halt();
-      }
-    });
-    this.inflight = p.finally(() => { this.inflight = null; });
+    if (!active) return;
+    if (!this.stream.send({ type: "jog", ...active.body })) this.stop("stream down");
+  }
+
+  /** The server refused a jog (an error reply on the socket): end the hold and say why. */
+  onError(reply) {
+    if (!this.active) return;
+    this.halt();
+    this.onMessage(reply.detail ?? "The jog was refused.");
   }
 
   /** End the local hold without commanding anything (used before an e-stop or a new jog). */
@@ -119,14 +129,13 @@ export class JogPad {
     this.active = null;
   }
 
-  /** End the hold and command a controlled stop; repeated after a renewal still on its way. */
+  /** End the hold and command a controlled stop. */
   stop(_reason) {
     if (!this.active) return;
     this.halt();
-    const late = this.inflight;
-    const sendStop = () => api.post("/api/stop").catch((err) => this.onMessage(`Stop failed: ${err.message}`));
-    sendStop();
-    if (late) late.then(sendStop);
+    if (!this.stream.send({ type: "stop" })) {
+      api.post("/api/stop").catch((err) => this.onMessage(`Stop failed: ${err.message}`));
+    }
   }
 
   onKeyDown(e) {

@@ -31,7 +31,9 @@ const ui = {
 window.wingbox = ui; // for the browser tests' timing figures and for a curious operator
 
 const status = new StatusPanel();
-const jog = new JogPad({ onMessage: (m) => setText($("#jog-msg"), m) });
+const stream = new StateStream(STREAM_HZ, onSnapshot, onConnection, onReply);
+ui.stream = stream;
+const jog = new JogPad({ stream, onMessage: (m) => setText($("#jog-msg"), m) });
 setupMoveForms(() => ui.latest ?? {});
 new EncodersPanel();
 const settings = new SettingsPanel();
@@ -57,6 +59,10 @@ function onConnection(up, detail) {
   setText($("#conn-text"), up ? "Live" : detail);
   if (!up) jog.stop("connection lost");
   updateMotionEnabled();
+}
+
+function onReply(reply) {
+  if (reply.type === "error") jog.onError(reply);
 }
 
 // -- rendering, one frame at a time --------------------------------------------------------------
@@ -190,8 +196,7 @@ async function setupViewer() {
 }
 
 updateMotionEnabled();
-ui.stream = new StateStream(STREAM_HZ, onSnapshot, onConnection);
-ui.stream.start();
+stream.start();
 setupViewer();
 settings.load();
 tests.load();

@@ -1,4 +1,4 @@
-// Controller settings: GET /api/controller fills the form, PUT saves the whole set.
+// Controller settings: GET /api/controller fills the form, PUT saves the fields that changed.
 // The main settings have their own labels and choices; any other field the server sends is
 // shown under "More settings" with a widget for its type, so nothing is dropped on save.
 
@@ -112,18 +112,24 @@ export class SettingsPanel {
 
   fill(settings) {
     if (!this.built) this.build(settings);
+    this.loaded = settings;
     for (const [name, v] of Object.entries(settings)) this.readers[name]?.set(v);
   }
 
+  /** PUT only what the operator changed: the server keeps the rest as they are in force. */
   async save() {
     const errors = [];
-    const body = {};
-    for (const [name, r] of Object.entries(this.readers)) body[name] = r.get(errors);
+    const changed = {};
+    for (const [name, r] of Object.entries(this.readers)) {
+      const v = r.get(errors);
+      if (JSON.stringify(v) !== JSON.stringify(this.loaded?.[name])) changed[name] = v;
+    }
     if (errors.length) { showErrors(this.form, errors); return; }
     clearErrors(this.form);
+    if (!Object.keys(changed).length) { setText(this.msg, "Nothing changed."); return; }
     setText(this.msg, "Saving…");
     try {
-      const saved = await api.put("/api/controller", body);
+      const saved = await api.put("/api/controller", changed);
       if (saved && typeof saved === "object") this.fill(saved.settings ?? saved);
       setText(this.msg, "Saved; the loop uses these settings now.");
     } catch (err) {

@@ -5,17 +5,20 @@ import { streamUrl } from "./api.js";
 
 const BACKOFF_MIN_MS = 250;
 const BACKOFF_MAX_MS = 5000;
+const WATCHDOG_MS = 250;
 
 export class StateStream {
   /**
    * @param {number} hz       rate asked of the server
    * @param {(snapshot: object) => void} onSnapshot
    * @param {(up: boolean, detail: string) => void} onConnection
+   * @param {(reply: object) => void} onReply  answers to our own messages ({"type": "ack" | "error"})
    */
-  constructor(hz, onSnapshot, onConnection) {
+  constructor(hz, onSnapshot, onConnection, onReply = () => {}) {
     this.hz = hz;
     this.onSnapshot = onSnapshot;
     this.onConnection = onConnection;
+    this.onReply = onReply;
     this.staleMs = Math.max(1000, 10_000 / hz);
     this.ws = null;
     this.up = false;
@@ -23,7 +26,7 @@ export class StateStream {
     this.lastMessageAt = 0;
     this.messages = 0;
     this.retryTimer = 0;
-    this.watchdog = setInterval(() => this.checkStale(), 250);
+    this.watchdog = setInterval(() => this.checkStale(), WATCHDOG_MS);
   }
 
   start() {
@@ -41,6 +44,7 @@ export class StateStream {
       let snap;
       try { snap = JSON.parse(ev.data); } catch { return; }
       this.lastMessageAt = performance.now();
+      if (snap.type) { this.onReply(snap); return; } // states carry no "type"
       this.messages++;
       if (!this.up) {
         this.up = true;
@@ -58,8 +62,21 @@ export class StateStream {
     ws.onerror = () => { /* onclose follows and handles it */ };
   }
 
+  /** Send a command over the socket (jogs ride here: the server stops them if the socket closes). */
+  send(message) {
+    const ws = this.ws;
+    if (!this.up || !ws || ws.readyState !== WebSocket.OPEN) return false;
+    ws.send(JSON.stringify(message));
+    return true;
+  }
+
   checkStale() {
-    if (this.up && performance.now() - this.lastMessageAt > this.staleMs) {
+    const now = performance.now();
+    const starved = now - (this.lastCheckAt ?? now) > 4 * WATCHDOG_MS;
+    this.lastCheckAt = now;
+    // If this page itself was blocked, queued messages have not been read yet: judge next time.
+    if (starved) return;
+    if (this.up && now - this.lastMessageAt > this.staleMs) {
       const ws = this.ws;
       this.ws = null;
       if (ws) { ws.onclose = null; ws.onmessage = null; ws.close(); }

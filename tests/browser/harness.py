@@ -1,0 +1,95 @@
+"""Shared by the browser tests and the console benchmark: the real server in a subprocess, and
+Debian's Chromium under Playwright (never Playwright's own browser download)."""
+
+from __future__ import annotations
+
+import os
+import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import httpx
+
+REPO = Path(__file__).resolve().parents[2]
+CHROMIUM = Path("/usr/bin/chromium")
+CHROMIUM_ARGS = ["--no-sandbox", "--disable-gpu", "--disable-background-networking",
+                 "--disable-component-update", "--disable-sync", "--no-first-run"]
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+class ConsoleServer:
+    """`uvicorn --factory app.server:create_app` on free loopback ports, configured through the
+    WINGBOX_* variables the service reads; always stopped (terminate, then kill)."""
+
+    def __init__(self, data_dir: Path, viewer: bool = True, seed: int = 0):
+        self.port = free_port()
+        self.viewer_port = free_port()
+        self.data_dir = data_dir
+        self.viewer = viewer
+        self.seed = seed
+        self.proc: subprocess.Popen | None = None
+        self.log_path = data_dir / "server.log"
+
+    @property
+    def url(self) -> str:
+        return f"http://127.0.0.1:{self.port}"
+
+    def start(self, timeout_s: float = 60.0) -> "ConsoleServer":
+        self.data_dir.mkdir(parents=True, exist_ok=True)
+        env = {**os.environ, "WINGBOX_HOST": "127.0.0.1", "WINGBOX_PORT": str(self.port),
+               "WINGBOX_VIEWER_PORT": str(self.viewer_port), "WINGBOX_VIEWER": "true" if self.viewer else "false",
+               "WINGBOX_DATA_DIR": str(self.data_dir), "WINGBOX_SEED": str(self.seed),
+               "PYTHONPATH": str(REPO) + os.pathsep + os.environ.get("PYTHONPATH", "")}
+        cmd = [sys.executable, "-m", "uvicorn", "--factory", "app.server:create_app", "--host", "127.0.0.1",
+               "--port", str(self.port), "--log-level", "warning"]
+        self._log = open(self.log_path, "wb")
+        self.proc = subprocess.Popen(cmd, cwd=REPO, env=env, stdout=self._log, stderr=subprocess.STDOUT)
+        deadline = time.monotonic() + timeout_s
+        while time.monotonic() < deadline:
+            if self.proc.poll() is not None:
+                self.stop()
+                raise RuntimeError(f"the server exited with {self.proc.returncode}:\n{self.log()}")
+            try:
+                if httpx.get(f"{self.url}/healthz", timeout=1.0).status_code == 200:
+                    return self
+            except httpx.HTTPError:
+                pass
+            time.sleep(0.1)
+        self.stop()
+        raise RuntimeError(f"the server did not answer /healthz within {timeout_s:g} s:\n{self.log()}")
+
+    def log(self) -> str:
+        try:
+            return self.log_path.read_text(errors="replace")[-4000:]
+        except OSError:
+            return ""
+
+    def stop(self) -> None:
+        if self.proc is None:
+            return
+        if self.proc.poll() is None:
+            self.proc.terminate()
+            try:
+                self.proc.wait(timeout=10)
+            except subprocess.TimeoutExpired:
+                self.proc.kill()
+                self.proc.wait(timeout=10)
+        self._log.close()
+        self.proc = None
+
+    def __enter__(self) -> "ConsoleServer":
+        return self.start()
+
+    def __exit__(self, *exc) -> None:
+        self.stop()
+
+
+def launch_chromium(playwright):
+    return playwright.chromium.launch(executable_path=str(CHROMIUM), args=CHROMIUM_ARGS)
