@@ -6,12 +6,13 @@ since absolute times on a shared 2-core machine move with the neighbours.
 
 from __future__ import annotations
 
+import math
 import statistics
 import time
 
 import numpy as np
 
-from sim.kinematics import NOMINAL, ArmParameters, tip_and_jacobian
+from sim.kinematics import NOMINAL, ArmParameters, tip_and_jacobian, tip_position
 from sim.lab import SimulatedLab
 
 from .controller import Controller, ControllerSettings
@@ -117,3 +118,133 @@ def format_core(f: dict) -> str:
     lines.append(f"offline simulation (100 Hz controller, 1 kHz plant): {f['sim_speed_x_realtime']:.0f}x real time "
                  "(target >= 200x)")
     return "\n".join(lines)
+
+
+# -- accuracy studies: `python3 -m app.bench bounce|budget` prints the README's tables ------------------
+BOUNCE_START_RAD = (20 * math.pi / 180, 40 * math.pi / 180, -60 * math.pi / 180, 0.0)
+BOUNCE_MOVE_IN = (-3.0, 2.5, 0.3)
+FIELD_START_RAD = (0.0, 45 * math.pi / 180, -90 * math.pi / 180, 0.0)
+FAR_FIELD_IN = tuple((18.5, y, 2.46) for y in (3.0, 1.5, 0.0, -1.5, -3.0))
+NEAR_FIELD_IN = tuple((10.0, y, 2.46) for y in (3.0, 1.5, 0.0, -1.5, -3.0))
+
+
+def bounce_run(seconds: float = 60.0, window_s: float = 10.0, **settings) -> dict:
+    """One 3.9 in move on the ideal arm: the error band over the last `window_s` and the line deviation."""
+    runner = OfflineRunner.ideal(settings=ControllerSettings(**settings))
+    runner.zero_at_true_zero()
+    runner.lab.arm.place_at(BOUNCE_START_RAD)
+    p0 = np.array(tip_position(NOMINAL, BOUNCE_START_RAD))
+    target = p0 + BOUNCE_MOVE_IN
+    runner.cycle.move_to(tuple(target))
+    trace = runner.run(seconds, record=True)
+    err = np.linalg.norm(trace.tip_true_in - target, axis=1)
+    last = err[trace.t_s >= trace.t_s[-1] - window_s]
+    u = np.asarray(BOUNCE_MOVE_IN) / np.linalg.norm(BOUNCE_MOVE_IN)
+    rel = trace.tip_true_in - p0
+    along = rel @ u
+    reached = int(np.argmax(along >= 0.9 * np.linalg.norm(BOUNCE_MOVE_IN))) or len(along)
+    off_line = np.linalg.norm(rel - np.outer(along, u), axis=1)[:reached]
+    return {"error_min_in": float(last.min()), "error_max_in": float(last.max()),
+            "line_deviation_in": float(off_line.max()), "jacobian_updates": runner.cycle.controller.jacobian_updates}
+
+
+def bounce_table(gains=(0.01, 0.03), intervals=(0.006, 0.05, 0.5, 2.0, 6.0)) -> str:
+    rows = ["| gain | Jacobian update | hold | error band, last 10 s of 60 s (in) | line deviation (in) | updates |",
+            "|---|---|---|---|---|---|"]
+    for gain in gains:
+        r = bounce_run(gain=gain)
+        rows.append(f"| {gain} | every tick | - | {r['error_min_in']:.1e} .. {r['error_max_in']:.1e} | "
+                    f"{r['line_deviation_in']:.3f} | every tick |")
+        for interval in intervals:
+            for hold in ("velocity", "inverse"):
+                r = bounce_run(gain=gain, jacobian_update="spatial", spatial_interval_in=interval, spatial_hold=hold)
+                rows.append(f"| {gain} | every {interval} in | {hold} | {r['error_min_in']:.1e} .. "
+                            f"{r['error_max_in']:.1e} | {r['line_deviation_in']:.3f} | {r['jacobian_updates']} |")
+    return "\n".join(rows)
+
+
+def _field_run(points, seed: int | None, params=None) -> list[dict]:
+    """3.4.1 on one row: each point runs until the tracker's 0.01 in trigger is silent for 10 s."""
+    runner = OfflineRunner.ideal() if seed is None else OfflineRunner(seed=seed, params=params)
+    runner.start_at(FIELD_START_RAD)
+    lab, out = runner.lab, []
+    for point in points:
+        runner.cycle.move_to(point)
+        lab.start_distance_trigger(0.01)
+        t0 = last = lab.time_s
+        worst_condition, codes = 0.0, set()
+        while lab.time_s - last <= 10.0 and lab.time_s - t0 < 120.0:
+            result = runner.tick()
+            codes.add(result.status.code.value)
+            if result.output is not None:
+                worst_condition = max(worst_condition, result.output.condition)
+            points_now = lab.tracker.drain()
+            if points_now:
+                last = points_now[-1][0]
+        lab.tracker.stop_distance_trigger()
+        error = lab.measure(5).mean(axis=0) - point
+        out.append({"error_in": float(np.linalg.norm(error)), "time_s": lab.time_s - t0,
+                    "max_condition": worst_condition, "codes": codes})
+    return out
+
+
+def _errors(rows, spec: str = ".1e") -> str:
+    return " ".join(format(r["error_in"], spec) for r in rows)
+
+
+def error_budget(seeds=(0, 1, 2)) -> str:
+    from sim.arm import ArmConfig
+
+    lines = ["servo steady state (3.3.2): hold, then a tracker point every 2 s, 200 points; std x, y, z (in)"]
+    for seed in seeds:
+        runner = OfflineRunner(seed=seed)
+        runner.start_at(BOUNCE_START_RAD)
+        runner.cycle.move_to(tip_position(NOMINAL, runner.cycle.q_rad))
+        runner.run(60.0)
+        pts = []
+        for _ in range(200):
+            runner.run(2.0)
+            pts.append(runner.lab.measure(1)[0])
+        std = np.std(pts, axis=0, ddof=1)
+        lines.append(f"  seed {seed}: {std[0]:.2e} {std[1]:.2e} {std[2]:.2e}   (Table 3.2: 3.39e-04 1.84e-04 1.19e-04)")
+    lines.append("baseline (3.3.3): joint moves +22.5/0/-22.5/0 deg, 6 repeats; |mean error|, mean x-y std (in)")
+    for seed in seeds[:2]:
+        for joint in (1, 2, 3, 4):
+            runner = OfflineRunner(seed=seed)
+            runner.zero_at_true_zero()
+            errs: dict[float, list] = {22.5: [], 0.0: [], -22.5: []}
+            for _ in range(6):
+                for angle in (22.5, 0.0, -22.5, 0.0):
+                    q = [0.0] * 4
+                    q[joint - 1] = angle * math.pi / 180
+                    runner.cycle.move_joints(q)
+                    runner.run_until_settled(20.0, hold_s=0.3)
+                    errs[angle].append(runner.lab.measure(1)[0] - tip_position(NOMINAL, q))
+            summary = [(np.linalg.norm(np.mean(e, axis=0)), np.mean(np.std(e, axis=0, ddof=1)[:2]))
+                       for e in errs.values()]
+            lines.append(f"  seed {seed} joint {joint}: error {min(s[0] for s in summary):.1e}..{max(s[0] for s in summary):.1e}"
+                         f", std {min(s[1] for s in summary):.1e}..{max(s[1] for s in summary):.1e}")
+    lines.append("field of motion (3.4.1), start (0, 45, -90, 0) deg; error per point (in), worst condition number")
+    for name, row in (("far  (x 18.5 in)", FAR_FIELD_IN), ("near (x 10 in)  ", NEAR_FIELD_IN)):
+        ideal = _field_run(row, None)
+        lines.append(f"  {name} ideal arm:  errors {_errors(ideal, '.0e')}, "
+                     f"condition <= {max(r['max_condition'] for r in ideal):.0f}, "
+                     f"{min(r['time_s'] for r in ideal):.0f}-{max(r['time_s'] for r in ideal):.0f} s per point, "
+                     f"statuses {sorted(set().union(*[r['codes'] for r in ideal]))}")
+        for seed in seeds:
+            before = _field_run(row, seed)
+            after = _field_run(row, seed, params=ArmConfig.lab(seed).true)
+            lines.append(f"  {name} seed {seed}: nominal parameters {_errors(before)}; true geometry {_errors(after)}")
+    return "\n".join(lines)
+
+
+if __name__ == "__main__":
+    import sys
+
+    what = sys.argv[1] if len(sys.argv) > 1 else "core"
+    if what == "bounce":
+        print(bounce_table())
+    elif what == "budget":
+        print(error_budget())
+    else:
+        print(format_core(bench_core()))
