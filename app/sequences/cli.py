@@ -82,7 +82,7 @@ class ProgressBar:
 
 
 def slug(text: str) -> str:
-    text = text.lower().replace("+", "p").replace("-", "m")
+    text = re.sub(r"-(?=\d)", "m", text.lower().replace("+", "p"))  # signs of angles kept: +45 p45, -45 m45
     return re.sub(r"[^a-z0-9]+", "_", text).strip("_")[:80] or "chart"
 
 
