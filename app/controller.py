@@ -106,9 +106,19 @@ class Status:
 
     @classmethod
     def of(cls, code: StatusCode, joint: int | None = None) -> "Status":
-        if joint is not None and (code, joint) in _JOINT_LIMIT_MESSAGES:
-            return cls(code, _JOINT_LIMIT_MESSAGES[(code, joint)])
-        return cls(code, STATUS_MESSAGES[code])
+        """The status for `code` (naming `joint`, 0-based, for the joint-limit codes).
+
+        Real-time safe: returns shared immutable instances built at import.
+        """
+        if joint is not None:
+            cached = _JOINT_STATUSES.get((code, joint))
+            if cached is not None:
+                return cached
+        return _STATUSES[code]
+
+
+_STATUSES = {code: Status(code, STATUS_MESSAGES[code]) for code in StatusCode}
+_JOINT_STATUSES = {key: Status(key[0], message) for key, message in _JOINT_LIMIT_MESSAGES.items()}
 
 
 # -- settings -------------------------------------------------------------------------------------
