@@ -92,6 +92,9 @@ class TimingStats:
     compute_ms_p99: float
     compute_ms_max: float
     compute_ms_mean: float
+    cpu_ms_p50: float  # CPU time of the control thread per tick (compute less time spent waiting)
+    cpu_ms_p99: float
+    cpu_ms_max: float
     overruns: int  # ticks whose work ended after the next deadline
     skipped_deadlines: int  # deadlines dropped after a stall longer than a period
 
@@ -161,6 +164,24 @@ def _finite3(p) -> bool:
     return math.isfinite(p[0]) and math.isfinite(p[1]) and math.isfinite(p[2])
 
 
+def warm_plant(lab) -> None:
+    """Build the plant's per-block matrices for every block size before the first tick.
+
+    The simulated drives cache one lifted matrix per block length (1-64 substeps), built on
+    first use in up to a few ms: inside a tick that would turn one late tick into an overrun.
+    Real-time practice is to allocate at configure time, so the loop builds them all up front.
+    (A public SimulatedArm.prepare() would be the clean hook; until then this reaches in.)
+    """
+    bank = getattr(lab.arm, "_bank", None)
+    lifted = getattr(bank, "lifted", None)
+    if lifted is None:
+        return
+    from sim.arm import MAX_BLOCK_SUBSTEPS
+
+    for n in range(1, MAX_BLOCK_SUBSTEPS + 1):
+        lifted(n)
+
+
 class LiveLoop:
     """The ControlCycle on its own thread at an absolute-deadline rate.
 
@@ -185,6 +206,7 @@ class LiveLoop:
         self._period = _Ring(TIMING_CAPACITY)
         self._lateness = _Ring(TIMING_CAPACITY)
         self._compute = _Ring(TIMING_CAPACITY)
+        self._cpu = _Ring(TIMING_CAPACITY)
         self._overrun_flags = _Ring(TIMING_CAPACITY)
         self._skipped = 0
         self._skipped_at_reset = 0
@@ -252,6 +274,7 @@ class LiveLoop:
     def start(self) -> None:
         if self.running:
             return
+        warm_plant(self.lab)
         self._running = True
         self._thread = threading.Thread(target=self._run, name="wingbox-control", daemon=True)
         self._thread.start()
@@ -268,6 +291,7 @@ class LiveLoop:
         period = self._period.read(last)[1:]  # the first period after a reset spans the reset
         late = self._lateness.read(last)
         comp = self._compute.read(last)
+        cpu = self._cpu.read(last)
         over = self._overrun_flags.read(last)
         ms = 1e3
 
@@ -283,6 +307,7 @@ class LiveLoop:
             compute_ms_p50=pct(comp, 50), compute_ms_p99=pct(comp, 99),
             compute_ms_max=float(comp.max()) * ms if len(comp) else 0.0,
             compute_ms_mean=float(comp.mean()) * ms if len(comp) else 0.0,
+            cpu_ms_p50=pct(cpu, 50), cpu_ms_p99=pct(cpu, 99), cpu_ms_max=float(cpu.max()) * ms if len(cpu) else 0.0,
             overruns=int(over.sum()), skipped_deadlines=self._skipped - self._skipped_at_reset)
 
     def reset_timing(self) -> "Future[None]":
@@ -295,7 +320,7 @@ class LiveLoop:
 
     def timing_reset(self, _cycle: ControlCycle | None = None) -> None:
         """reset_timing's work; only on the loop thread (pass it to call())."""
-        for ring in (self._period, self._lateness, self._compute, self._overrun_flags):
+        for ring in (self._period, self._lateness, self._compute, self._cpu, self._overrun_flags):
             ring.start = ring.total
         self._skipped_at_reset = self._skipped
 
@@ -308,6 +333,7 @@ class LiveLoop:
     # -- the thread ---------------------------------------------------------------------------
     def _run(self) -> None:
         clock, sleep = self._clock, self._sleep
+        thread_time = time.thread_time
         period = self.cycle.period_s
         t0 = clock()
         self._t0 = t0
@@ -320,15 +346,18 @@ class LiveLoop:
             if remaining > 0.0:
                 sleep(remaining)
             start = clock()
+            cpu_start = thread_time()
             self._tick(start, last_start, period)
             end = clock()
+            cpu_end = thread_time()
             i = self._lateness.total % TIMING_CAPACITY
             self._lateness.data[i] = start - deadline
             self._compute.data[i] = end - start
+            self._cpu.data[i] = cpu_end - cpu_start
             self._period.data[i] = start - prev_start if prev_start is not None else period
             deadline += period
             self._overrun_flags.data[i] = 1.0 if end > deadline else 0.0
-            for ring in (self._lateness, self._compute, self._period, self._overrun_flags):
+            for ring in (self._lateness, self._compute, self._cpu, self._period, self._overrun_flags):
                 ring.total += 1
             if end - deadline > period:  # a stall: resume on the grid after it rather than burst
                 missed = math.floor((end - deadline) / period) + 1

@@ -8,6 +8,7 @@ starts at import time. One process, one worker: several workers would mean sever
 
 from __future__ import annotations
 
+import gc
 from contextlib import asynccontextmanager
 from pathlib import Path
 from typing import Callable
@@ -57,6 +58,8 @@ def create_app(settings: ServiceSettings | None = None, lab_factory: LabFactory 
         app.state.renderer = StateRenderer(loop)
         app.state.viewer = None
         loop.start()
+        gc.collect()
+        gc.freeze()  # startup's objects out of the collector's way: shorter pauses in any thread
         try:
             if settings.viewer:
                 from .viewer import ArmViewer

@@ -125,6 +125,10 @@ class TimingOut(BaseModel):
     compute_ms_p99: float
     compute_ms_max: float
     compute_ms_mean: float
+    cpu_ms_p50: float = Field(description="CPU time of the control thread per tick (compute less time spent "
+                                          "waiting for the GIL or the scheduler)")
+    cpu_ms_p99: float
+    cpu_ms_max: float
     overruns: int = Field(description="Ticks whose work ended after the next deadline")
     skipped_deadlines: int = Field(description="Deadlines dropped after a stall longer than a period")
 
