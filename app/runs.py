@@ -137,14 +137,14 @@ class RunManager:
         sequence = get_sequence(name)
         values = parse_params(name, params)
         stored_params = values.model_dump(mode="json")
+        if self._closed:
+            raise RunRefused("mode", "the run manager is shutting down")
         if mode == "offline":
             seed = self.default_seed if seed is None else seed
             if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
                 raise InvalidInput("seed", f"must be a non-negative whole number, got {seed!r}")
             run = self.store.create(name, "offline", stored_params, seed=seed)
             with self._lock:
-                if self._closed:
-                    raise RunRefused("mode", "the run manager is shutting down")
                 self._queue.append((run.id, name, stored_params, seed))
             self._dispatch()
             return self.store.get(run.id)
@@ -279,6 +279,8 @@ class RunManager:
 
     # -- common -----------------------------------------------------------------------------------
     def _finish(self, active: _Active, status: str, error: str | None, result: dict | None) -> None:
+        if status == "cancelled" and self._closed:
+            status, error = "interrupted", "the server stopped during this run"
         try:
             self.store.finish(active.run_id, status, error, result)
         finally:
@@ -338,7 +340,9 @@ class RunManager:
             time.sleep(0.05)
 
     def shutdown(self, timeout_s: float = 10.0) -> None:
-        """Cancel every run and wait for them; what does not end is marked interrupted on next open."""
+        """Stop every run and wait for them: they end 'interrupted' (queued ones 'cancelled').
+
+        What does not end in time is marked interrupted when the store is next opened."""
         with self._lock:
             self._closed = True
             queued = [q[0] for q in self._queue]

@@ -72,6 +72,14 @@ def time_averaged_point(station: Station, n: int, interval_s: float) -> np.ndarr
     return np.mean(points, axis=0)
 
 
+def lever_arm_in(joint: int, measured, params: ArmParameters) -> float:
+    """Distance of the nest from the joint's nominal axis (how far a radian moves it)."""
+    L1, L2, L3 = params.link_lengths_in
+    if joint in (1, 2, 3):
+        return math.hypot(measured[0] - (0.0, L1, L1 + L2)[joint - 1], measured[1])
+    return math.hypot(measured[0] - (L1 + L2 + L3), measured[2] - params.tool_height_in)
+
+
 def initialize_encoders(station: Station, progress: Progress, tolerance_in: float = 0.001,
                         points_per_reading: int = 20, max_iterations: int = 8,
                         move_timeout_s: float = 60.0, dwell_s: float = 1.0,
@@ -100,7 +108,10 @@ def initialize_encoders(station: Station, progress: Progress, tolerance_in: floa
             history["iteration"].append(it)
             history["distance_in"].append(distance)
             history["correction_deg"].append(correction / DEG)
-            if distance <= aim or it == max_iterations:
+            # Done at the aim; or within tolerance when turning this joint cannot help any more
+            # (what is left lies across its plane of motion, from the joints before it).
+            futile = distance <= tolerance_in and abs(correction) * lever_arm_in(joint, measured, params) < aim
+            if distance <= aim or futile or it == max_iterations:
                 break
             step(min(0.9, (it + 1) / 4), f"joint {joint}: nest {distance:.4f} in from its stored point, "
                                          f"turning {correction / DEG:+.4f} deg")

@@ -243,3 +243,25 @@ def test_an_estop_during_a_live_run_fails_it_with_a_clear_error(store):
         assert m.result(run.id) is None
     finally:
         m.shutdown()
+
+
+def test_spawn_workers_work_too(store):
+    manager = RunManager(store, start_method="spawn")
+    try:
+        run = manager.submit("tracker_noise", "offline", {"points": 20})
+        assert manager.wait(run.id, 60).status == "done"
+    finally:
+        manager.shutdown()
+
+
+def test_shutdown_interrupts_running_runs_and_cancels_queued_ones(store):
+    manager = RunManager(store)
+    running = manager.submit("servo_steady_state", "offline", LONG_SERVO)
+    queued = manager.submit("tracker_noise", "offline", {})
+    wait_for(lambda: manager.get(running.id).progress > 0.01)
+    manager.shutdown()
+    assert manager.get(running.id).status == "interrupted"
+    assert manager.get(queued.id).status == "cancelled"
+    with pytest.raises(RunRefused, match="shutting down"):
+        manager.submit("tracker_noise", "offline", {})
+    assert len(manager.list()) == 2
