@@ -53,7 +53,7 @@ DEFAULT_TESTS = [BaselineTest(joint=1, angles_deg=[22.5, 0.0, -22.5]),
 
 
 class BaselineParams(SequenceParams):
-    tests: list[BaselineTest] = Field(default_factory=lambda: list(DEFAULT_TESTS), min_length=1, max_length=20,
+    tests: list[BaselineTest] = Field(DEFAULT_TESTS, min_length=1, max_length=20,
                                       description="The tests: which joint moves and to which angles (3.3.3)")
     points_per_angle: int = Field(12, ge=1, le=1000, description="Repeats, i.e. tracker points at each angle "
                                                                  "(3.3.3: 12)")

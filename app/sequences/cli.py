@@ -9,7 +9,6 @@ matplotlib are imported only to run.
 
 from __future__ import annotations
 
-import argparse
 import json
 import re
 import sys

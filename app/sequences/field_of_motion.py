@@ -144,6 +144,7 @@ class Segment:
     points_in: np.ndarray  # (N, 3) distance-triggered tracker points
     cutoff_s: float  # command to cut-off
     final_in: np.ndarray  # (3,) static reading at the cut-off
+    final_joints_rad: np.ndarray  # (4,) encoder angles averaged over the same readings
     timed_out: bool
 
     @property
@@ -186,9 +187,9 @@ def _run_to_cutoff(station: Station, row: str, k: int, trial: int, target, param
             points.append((x, y, z))
             last = t
     cutoff = station.state().t_s - t_cmd
-    final, _ = averaged_point(station, params.final_points, params.final_interval_s)
+    final, joints = averaged_point(station, params.final_points, params.final_interval_s)
     return Segment(row, k, trial, np.asarray(target, dtype=float), np.asarray(times, dtype=float),
-                   np.asarray(points, dtype=float).reshape(-1, 3), cutoff, final, timed_out)
+                   np.asarray(points, dtype=float).reshape(-1, 3), cutoff, final, joints, timed_out)
 
 
 def measure_field_of_motion(station: Station, params: FieldOfMotionParams, progress: Progress,
@@ -241,7 +242,8 @@ def average_trials(segments: list[Segment]) -> PointAverage:
     usable = [s for s in segments if len(s.t_s) >= 2]
     if not usable:  # the tip was already there: nothing moved far enough to trigger a point
         base = min(segments, key=lambda s: s.cutoff_s)
-        return PointAverage(np.zeros(1), (base.target_in - base.final_in)[None, :], base.cutoff_s)
+        rel = np.mean([s.target_in - s.final_in for s in segments], axis=0)
+        return PointAverage(np.zeros(1), rel[None, :], base.cutoff_s)
     base = min(usable, key=lambda s: len(s.t_s))
     t = base.t_s
     rel = [np.column_stack([np.interp(t, s.t_s, s.target_in[i] - s.points_in[:, i]) for i in range(3)])

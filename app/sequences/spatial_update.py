@@ -214,6 +214,10 @@ class SpatialUpdate(Sequence):
         return _result(params, base, start_tip, target, runs)
 
 
+FIELDS = ("max_line_deviation_in", "max_line_deviation_fk_in", "final_error_in", "final_error_fk_in",
+          "bounce_amplitude_in", "window_speed_in_s")
+
+
 def _result(params: SpatialUpdateParams, base: ControllerSettings, start_tip, target, runs: list[SpatialRun]
             ) -> Result:
     def find(h, s, g):
@@ -223,25 +227,22 @@ def _result(params: SpatialUpdateParams, base: ControllerSettings, start_tip, ta
     by_holding = {}
     for h in params.holdings:
         rs = [find(h, s, base.gain) for s in intervals]
-        dev = [r.max_line_deviation_in for r in rs]
-        by_holding[h] = {"intervals_in": intervals, "max_line_deviation_in": dev,
-                         "final_error_in": [r.final_error_in for r in rs],
-                         "end_error_in": [r.end_error_in for r in rs],
-                         "line_tracking_good_up_to_in": _good_up_to(intervals, dev)}
-    bouncing = bounce_holding({h: v["final_error_in"] for h, v in by_holding.items()}, intervals,
-                              base.target_tolerance_in)
+        by_holding[h] = {"intervals_in": intervals, **{f: [getattr(r, f) for r in rs] for f in FIELDS}}
+        by_holding[h]["line_tracking_good_up_to_in"] = _good_up_to(intervals, by_holding[h]["max_line_deviation_in"])
+    bouncing = bounce_holding({h: v["bounce_amplitude_in"] for h, v in by_holding.items()}, intervals)
     main = bouncing or ("velocity" if "velocity" in by_holding else params.holdings[0])
-    gain_sweep = {h: {f"{s:g}": {"gains": list(params.gain_sweep_gains),
-                                 "final_error_in": [find(h, s, g).final_error_in for g in params.gain_sweep_gains],
-                                 "max_line_deviation_in": [find(h, s, g).max_line_deviation_in
-                                                           for g in params.gain_sweep_gains]}
+    gain_sweep = {h: {f"{s:g}": {"interval_in": s, "gains": list(params.gain_sweep_gains),
+                                 **{f: [getattr(find(h, s, g), f) for g in params.gain_sweep_gains] for f in FIELDS}}
                       for s in params.gain_sweep_intervals_in}
                   for h in params.holdings}
     summary = {
         "intervals_in": intervals,
         "max_line_deviation_in": by_holding[main]["max_line_deviation_in"],
         "final_error_in": by_holding[main]["final_error_in"],
-        "holding": main, "bounce_holding": bouncing, "by_holding": by_holding, "gain_sweep": gain_sweep,
+        "bounce_amplitude_in": by_holding[main]["bounce_amplitude_in"],
+        "holding": main, "bounce_holding": bouncing,
+        "line_tracking_good_up_to_in": by_holding[main]["line_tracking_good_up_to_in"],
+        "by_holding": by_holding, "gain_sweep": gain_sweep,
         "gain": base.gain, "start_tip_in": np.asarray(start_tip).tolist(), "target_in": list(target),
         "move_length_in": float(np.linalg.norm(np.asarray(target) - start_tip)),
         "run_s": params.run_s, "window_s": params.window_s,
@@ -253,29 +254,37 @@ def _result(params: SpatialUpdateParams, base: ControllerSettings, start_tip, ta
     series: dict[str, object] = {}
     charts: list[ChartSpec] = []
     hl = tuple(params.holdings)
+    labels = tuple(f"holding the {h}" for h in hl)
     series["interval_in"] = intervals
     for h in hl:
-        series[f"{h}_line_deviation_in"] = by_holding[h]["max_line_deviation_in"]
-        series[f"{h}_final_error_in"] = by_holding[h]["final_error_in"]
-    labels = tuple(f"holding the {h}" for h in hl)
-    charts.append(ChartSpec("Bounce amplitude / settled error vs spatial update interval", "interval_in",
-                            tuple(f"{h}_final_error_in" for h in hl), "update interval (in)",
-                            f"largest distance from the target, last {params.window_s:g} s (in)", kind="scatter",
+        for f in ("bounce_amplitude_in", "final_error_in", "max_line_deviation_in"):
+            series[f"{h}_{f}"] = by_holding[h][f]
+    w = f"last {params.window_s:g} s"
+    charts.append(ChartSpec("Bounce amplitude vs spatial update interval", "interval_in",
+                            tuple(f"{h}_bounce_amplitude_in" for h in hl), "update interval (in)",
+                            f"largest distance from the mean tip position, {w} (in)", kind="scatter",
                             y_labels=labels, y_scale="log"))
+    charts.append(ChartSpec("Final error (settled error or bounce) vs spatial update interval", "interval_in",
+                            tuple(f"{h}_final_error_in" for h in hl), "update interval (in)",
+                            f"largest distance from the target, {w} (in)", kind="scatter", y_labels=labels,
+                            y_scale="log"))
     charts.append(ChartSpec("Largest deviation from the straight line vs spatial update interval", "interval_in",
-                            tuple(f"{h}_line_deviation_in" for h in hl), "update interval (in)",
+                            tuple(f"{h}_max_line_deviation_in" for h in hl), "update interval (in)",
                             "largest distance from the line (in)", kind="scatter", y_labels=labels, y_scale="log"))
     if params.gain_sweep_intervals_in and params.gain_sweep_gains:
         series["sweep_gain"] = list(params.gain_sweep_gains)
-        cols = []
-        for h in hl:
-            for s in params.gain_sweep_intervals_in:
-                col = f"gain_{h}_{s:g}_final_error_in".replace(".", "p")
-                series[col] = [find(h, s, g).final_error_in for g in params.gain_sweep_gains]
-                cols.append((col, f"{h}, every {s:g} in"))
-        charts.append(ChartSpec("Bounce amplitude / settled error vs gain", "sweep_gain", tuple(c for c, _ in cols),
-                                "gain k", f"largest distance from the target, last {params.window_s:g} s (in)",
-                                kind="scatter", y_labels=tuple(lbl for _, lbl in cols), y_scale="log"))
+        for f, title, unit in (("bounce_amplitude_in", "Bounce amplitude vs gain",
+                                f"largest distance from the mean tip position, {w} (in)"),
+                               ("window_speed_in_s", "Tip speed while bouncing vs gain",
+                                f"mean tip speed, {w} (in/s)")):
+            cols = []
+            for h in hl:
+                for s in params.gain_sweep_intervals_in:
+                    col = f"gain_{h}_{s:g}_{f}".replace(".", "p")
+                    series[col] = gain_sweep[h][f"{s:g}"][f]
+                    cols.append((col, f"{h}, every {s:g} in"))
+            charts.append(ChartSpec(title, "sweep_gain", tuple(c for c, _ in cols), "gain k", unit, kind="scatter",
+                                    y_labels=tuple(lbl for _, lbl in cols), y_scale="log"))
     # Distance from the target against time for a few intervals, both holdings: the bounce itself.
     shown = [s for s in (0.1, 1.0, 6.0) if s in intervals] or intervals[:3]
     t = find(hl[0], shown[0], base.gain).t_s
@@ -319,22 +328,22 @@ def _answer(summary: dict, params: SpatialUpdateParams) -> str:
     b = summary["bounce_holding"]
     if b is None:
         return "Neither holding produced a bounce over the swept intervals."
-    other = [h for h in params.holdings if h != b]
-    f = summary["by_holding"][b]["final_error_in"]
     s = summary["intervals_in"]
-    parts = [f"Holding the whole {b} command between updates produces the bounce: over the last "
-             f"{params.window_s:g} s the tip stays up to {min(f):.3g} in (every {s[int(np.argmin(f))]:g} in) to "
-             f"{max(f):.3g} in (every {s[int(np.argmax(f))]:g} in) from the target."]
-    if other:
-        fo = summary["by_holding"][other[0]]["final_error_in"]
-        parts.append(f"Holding only the {other[0]} Jacobian converges at every interval (final error at most "
-                     f"{max(fo):.3g} in).")
+    a = summary["by_holding"][b]["bounce_amplitude_in"]
+    parts = [f"Holding the whole {b} command between updates produces the bounce: its amplitude grows from "
+             f"{a[int(np.argmin(s))]:.3g} in (updates every {min(s):g} in) to {a[int(np.argmax(s))]:.3g} in "
+             f"(every {max(s):g} in)."]
+    for other in (h for h in params.holdings if h != b):
+        ao = summary["by_holding"][other]["bounce_amplitude_in"]
+        parts.append(f"Holding only the {other} Jacobian converges at every interval (amplitude at most "
+                     f"{max(ao):.3g} in).")
     sweep = summary["gain_sweep"].get(b, {})
     if sweep:
-        ratios = []
+        per = []
         for key, v in sweep.items():
-            e = v["final_error_in"]
-            ratios.append(f"every {key} in: {min(e):.3g} to {max(e):.3g} in over gains "
-                          f"{min(v['gains']):g}-{max(v['gains']):g}")
-        parts.append("Against the gain: " + "; ".join(ratios) + ".")
+            amp, speed = v["bounce_amplitude_in"], v["window_speed_in_s"]
+            per.append(f"every {key} in: amplitude {min(amp):.3g} to {max(amp):.3g} in, speed {min(speed):.3g} to "
+                       f"{max(speed):.3g} in/s")
+        parts.append(f"Over gains {min(params.gain_sweep_gains):g} to {max(params.gain_sweep_gains):g}: "
+                     + "; ".join(per) + ".")
     return " ".join(parts)

@@ -27,7 +27,8 @@ from typing import Callable, TypeVar
 import numpy as np
 
 from sim.arm import NEST_NAMES, ArmConfig, SimulatedArm
-from sim.kinematics import DEG, JOINT_COUNT, ArmParameters
+from sim.errors import InvalidInput
+from sim.kinematics import DEG, JOINT_COUNT, ArmParameters, tip_position
 
 from ..controller import ControllerSettings
 from ..cycle import CommandRefused, ControlCycle
@@ -71,8 +72,6 @@ class StationState:
 
 def state_of_cycle(cycle: ControlCycle) -> StationState:
     """A StationState from the cycle's last tick (call where the cycle lives)."""
-    from sim.kinematics import tip_position
-
     last = cycle.last
     c = cycle.controller
     q = tuple(cycle.q_rad)
@@ -187,7 +186,7 @@ class Station(ABC):
 
     def wait(self, seconds: float) -> None:
         if not (math.isfinite(seconds) and seconds >= 0):
-            raise ValueError(f"seconds: must be a finite, non-negative time, got {seconds!r}")
+            raise InvalidInput("seconds", f"must be a finite, non-negative time, got {seconds!r}")
         self._advance(seconds)
 
     def wait_until_settled(self, timeout_s: float = 60.0, hold_s: float = 0.2) -> StationState:
