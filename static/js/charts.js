@@ -37,6 +37,21 @@ function padded([lo, hi]) {
 
 const axisFont = '12px system-ui, sans-serif';
 
+/** Tick labels with as many decimals as the tick spacing needs; exponent form for tiny spacings. */
+export function tickFormatter(_u, splits) {
+  if (splits.length < 2) return splits.map((v) => String(v));
+  const step = Math.abs(splits[1] - splits[0]) || Math.abs(splits[0]) || 1;
+  const decimals = Math.max(0, -Math.floor(Math.log10(step)));
+  if (decimals > 3) {
+    // One exponent for the whole axis (that of its largest tick), as many digits as the step needs.
+    const biggest = Math.max(...splits.map(Math.abs));
+    const exp = Math.floor(Math.log10(biggest || step));
+    const digits = Math.max(0, exp - Math.floor(Math.log10(step)));
+    return splits.map((v) => (Math.abs(v) < step / 2 ? "0" : `${(v / 10 ** exp).toFixed(digits)}e${exp}`));
+  }
+  return splits.map((v) => (Math.abs(v) < step / 2 ? 0 : v).toFixed(decimals));
+}
+
 export function drawChart(container, spec, series) {
   const x = series[spec.x] ?? [];
   let ys = spec.y.map((name) => series[name] ?? []);
@@ -51,26 +66,31 @@ export function drawChart(container, spec, series) {
   container.append(figure);
 
   const width = Math.max(280, plotBox.clientWidth || container.clientWidth || 480);
-  let xRange = padded(extent(xs));
-  let yRange = padded(extent(cols.flat()));
-  if (spec.equal_axes) {
-    const half = Math.max(xRange[1] - xRange[0], yRange[1] - yRange[0]) / 2;
-    const cx = (xRange[0] + xRange[1]) / 2, cy = (yRange[0] + yRange[1]) / 2;
-    xRange = [cx - half, cx + half];
-    yRange = [cy - half, cy + half];
-  }
+  const xRange = padded(extent(xs));
+  const yRange = padded(extent(cols.flat()));
+  // Equal axes (x-y position plots): one inch is as long across as up, whatever the plot's shape.
+  const dataX = xRange, dataY = yRange;
+  const equal = (u, axis) => {
+    const w = u.bbox?.width || 1, h = u.bbox?.height || 1;
+    const perPx = Math.max((dataX[1] - dataX[0]) / w, (dataY[1] - dataY[0]) / h);
+    const [lo, hi] = axis === "x" ? dataX : dataY;
+    const half = (perPx * (axis === "x" ? w : h)) / 2;
+    return [(lo + hi) / 2 - half, (lo + hi) / 2 + half];
+  };
   const opts = {
     width,
     height: spec.equal_axes ? Math.min(width, 360) : 260,
     legend: { show: true },
     cursor: { drag: { x: true, y: false } },
     scales: {
-      x: { time: false, range: () => xRange },
-      y: spec.y_scale === "log" ? { distr: 3 } : { range: () => yRange },
+      x: { time: false, range: spec.equal_axes ? (u) => equal(u, "x") : () => xRange },
+      y: spec.y_scale === "log" ? { distr: 3 } : { range: spec.equal_axes ? (u) => equal(u, "y") : () => yRange },
     },
     axes: [
-      { label: spec.x_label, font: axisFont, labelFont: axisFont, stroke: "#39424e", grid: { stroke: "#e3e6ea" } },
-      { label: spec.y_label, font: axisFont, labelFont: axisFont, stroke: "#39424e", grid: { stroke: "#e3e6ea" }, size: 70 },
+      { label: spec.x_label, font: axisFont, labelFont: axisFont, stroke: "#39424e", grid: { stroke: "#e3e6ea" },
+        values: tickFormatter },
+      { label: spec.y_label, font: axisFont, labelFont: axisFont, stroke: "#39424e", grid: { stroke: "#e3e6ea" },
+        size: 78, values: spec.y_scale === "log" ? undefined : tickFormatter },
     ],
     series: [{ label: spec.x_label }],
   };

@@ -26,10 +26,12 @@ export const snapshotFields = {
       periodP50: num(t.period_ms_p50),
       periodP99: num(t.period_ms_p99),
       periodMax: num(t.period_ms_max),
+      latenessP50: num(t.lateness_ms_p50),
       latenessP99: num(t.lateness_ms_p99),
       latenessMax: num(t.lateness_ms_max),
       computeP50: num(t.compute_ms_p50),
       computeP99: num(t.compute_ms_p99),
+      computeMax: num(t.compute_ms_max),
       overruns: num(t.overruns),
     };
   },

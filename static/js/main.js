@@ -27,6 +27,7 @@ const ui = {
   mode: null,
   frames: 0,
   firstSnapshotAt: null,
+  firstRenderAt: null,
 };
 window.wingbox = ui; // for the browser tests' timing figures and for a curious operator
 
@@ -76,7 +77,7 @@ function render() {
   requestAnimationFrame(render);
   if (!ui.dirty) return;
   ui.dirty = false;
-  ui.frames++;
+  if (ui.frames++ === 0) ui.firstRenderAt = performance.now(); // ms since navigation start
   const s = ui.latest;
   status.render(s);
   const mode = F.mode(s) ?? "unknown";

@@ -58,9 +58,10 @@ export function buildSchemaForm(box, rootSchema) {
 function buildObject(box, schema, root, prefix) {
   const s = resolve(schema, root);
   const readers = [];
+  const required = new Set(s.required ?? []);
   for (const [name, propRaw] of Object.entries(s.properties ?? {})) {
     const path = prefix ? `${prefix}.${name}` : name;
-    readers.push([name, buildField(box, name, propRaw, root, path)]);
+    readers.push([name, buildField(box, name, propRaw, root, path, required.has(name))]);
   }
   return (errors) => {
     const out = {};
@@ -72,7 +73,7 @@ function buildObject(box, schema, root, prefix) {
   };
 }
 
-function buildField(box, name, propRaw, root, path) {
+function buildField(box, name, propRaw, root, path, required) {
   const { schema: s, nullable } = nonNull(propRaw, root);
   const label = labelFromName(name);
   const def = s.default ?? propRaw.default;
@@ -104,11 +105,16 @@ function buildField(box, name, propRaw, root, path) {
       return v;
     };
   }
-  if (type === "array" && Array.isArray(s.prefixItems)) {
+  const itemSchema = resolve(s.items ?? {}, root);
+  const numericItems = itemSchema.type === "number" || itemSchema.type === "integer";
+  const fixedLength = Array.isArray(s.prefixItems) ? s.prefixItems.length
+    : numericItems && s.minItems != null && s.minItems === s.maxItems && s.minItems <= 6 ? s.minItems : null;
+  if (type === "array" && fixedLength != null) {
     const group = el("fieldset", { class: "vec-group" }, el("legend", {}, label));
     if (s.description) group.append(el("span", { class: "hint" }, s.description));
-    const axis = s.prefixItems.length === 3 ? ["x", "y", "z"] : null;
-    const inputs = s.prefixItems.map((item, i) => {
+    const axis = fixedLength === 3 ? ["x", "y", "z"] : null;
+    const items = s.prefixItems ?? Array.from({ length: fixedLength }, () => itemSchema);
+    const inputs = items.map((item, i) => {
       const f = labelledInput({ label: axis ? axis[i] : `${i + 1}`, path: `${path}[${i}]`, value: def?.[i] ?? "",
         attrs: numberAttrs(resolve(item, root)) });
       group.append(f.wrap);
@@ -117,21 +123,36 @@ function buildField(box, name, propRaw, root, path) {
     box.append(group);
     return (errors) => inputs.map((inp) => readNumber(inp, errors));
   }
-  if (type === "array") {
+  if (type === "array" && (numericItems || itemSchema.type === "string")) {
     const f = labelledInput({ label: `${label}, comma separated`, path, type: "text",
       value: Array.isArray(def) ? def.join(", ") : "", hint: s.description });
     box.append(f.wrap);
-    const itemType = resolve(s.items ?? {}, root).type;
     return (errors) => {
       const raw = f.input.value.trim();
-      if (raw === "") return nullable ? null : [];
+      if (raw === "") return def === undefined && !required ? undefined : nullable ? null : [];
       const parts = raw.split(/[,\s]+/).filter(Boolean);
-      if (itemType === "number" || itemType === "integer") {
+      if (numericItems) {
         const nums = parts.map(Number);
         if (nums.some((n) => !Number.isFinite(n))) errors.push({ field: path, message: "a list of numbers, comma separated" });
         return nums;
       }
       return parts;
+    };
+  }
+  if (type === "array" || (type === "object" && !s.properties)) {
+    // Lists of records (the baseline's tests) are edited as JSON; empty keeps the server's default.
+    const id = `j${path.replace(/\W/g, "_")}`;
+    const area = el("textarea", { id, class: "input json", rows: 4, "data-path": path, spellcheck: "false",
+      "aria-describedby": `${id}-err ${id}-hint` });
+    area.value = def !== undefined ? JSON.stringify(def) : "";
+    const note = def === undefined ? "JSON; leave empty for the default" : "JSON";
+    const hint = el("span", { class: "hint", id: `${id}-hint` }, [s.description, note].filter(Boolean).join(" · "));
+    box.append(el("div", { class: "field field-wide" }, el("label", { for: id }, label), area, hint,
+      el("span", { class: "field-error", id: `${id}-err`, "aria-live": "polite" })));
+    return (errors) => {
+      const raw = area.value.trim();
+      if (raw === "") return undefined;
+      try { return JSON.parse(raw); } catch (e) { errors.push({ field: path, message: `not valid JSON (${e.message})` }); return undefined; }
     };
   }
   if (type === "object" || s.properties) {

@@ -31,10 +31,13 @@ export class StatusPanel {
     this.condition = item("Condition number of J", "");
     this.tick = item("Tick", "");
     this.rate = item("Loop rate", "Hz");
-    this.period = item("Period p50 / p99 / max", "ms");
-    this.lateness = item("Lateness p99 / max", "ms");
-    this.compute = item("Compute per tick p50 / p99", "ms");
     this.overruns = item("Overruns", "ticks");
+    // Loop timing as a fixed table: three figures per row, so no cell grows into its label.
+    this.timingCells = ["Period", "Lateness", "Compute per tick"].map((name) => {
+      const cells = [0, 1, 2].map(() => el("td", { class: "num" }, DASH));
+      $("#st-timing").append(el("tr", {}, el("th", { scope: "row" }, name), ...cells));
+      return cells;
+    });
     this.code = $("#st-code");
     this.message = $("#st-message");
     this.streamRate = $("#st-rate");
@@ -60,9 +63,9 @@ export class StatusPanel {
     setText(this.tick, s.tick != null ? String(s.tick) : DASH);
     const t = F.timing(s);
     setText(this.rate, fixed(t.rateHz, 0));
-    setText(this.period, `${fixed(t.periodP50, 2)} / ${fixed(t.periodP99, 2)} / ${fixed(t.periodMax, 2)}`);
-    setText(this.lateness, `${fixed(t.latenessP99, 2)} / ${fixed(t.latenessMax, 2)}`);
-    setText(this.compute, `${fixed(t.computeP50, 3)} / ${fixed(t.computeP99, 3)}`);
+    const rows = [[t.periodP50, t.periodP99, t.periodMax], [t.latenessP50, t.latenessP99, t.latenessMax],
+      [t.computeP50, t.computeP99, t.computeMax]];
+    for (let r = 0; r < 3; r++) for (let k = 0; k < 3; k++) setText(this.timingCells[r][k], fixed(rows[r][k], 2));
     setText(this.overruns, t.overruns != null ? String(t.overruns) : DASH);
     const st = s.status || {};
     setText(this.code, st.code || DASH);

@@ -5,7 +5,8 @@ import { api, download } from "./api.js";
 import { $, el, setText, sci, DASH } from "./dom.js";
 import { showErrors, clearErrors } from "./field_errors.js";
 import { buildSchemaForm } from "./schema_form.js";
-import { drawChart } from "./charts.js";
+// uPlot (145 kB) is loaded only when a result is first shown, to keep it off the first paint.
+const loadCharts = () => import("./charts.js");
 import { followRun, runFields, runDuration, runStartedText, FINISHED } from "./runs.js";
 
 const MAX_LISTED_RUNS = 50;
@@ -145,6 +146,8 @@ export class TestsPanel {
     $("#dl-json").href = `/api/runs/${encodeURIComponent(id)}/result`;
     $("#dl-csv").href = `/api/runs/${encodeURIComponent(id)}/data.csv`;
     const box = $("#run-charts");
+    const { drawChart } = await loadCharts();
+    if (this.shownRunId !== id) return;
     for (const spec of result.charts ?? []) {
       try {
         this.charts.push(drawChart(box, spec, result.series ?? {}));

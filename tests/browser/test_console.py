@@ -103,8 +103,13 @@ def test_page_shows_live_status(page, console_server):
     wait_until(lambda: tick() > first, what="the tick counter to advance on the page")
     expect(page.get_by_label("Mode")).to_have_text("idle")
     expect(page.locator("#st-message")).to_contain_text("No motion command")
-    for label in ("Condition number of J", "Period p50 / p99 / max", "Error to target"):
+    for label in ("Condition number of J", "Error to target", "Loop rate", "Overruns"):
         expect(page.locator("#st-kv")).to_contain_text(label)
+    timing = page.get_by_role("table", name="Loop timing")
+    for row in ("Period", "Lateness", "Compute per tick"):
+        expect(timing.get_by_role("row", name=re.compile(f"^{row}"))).to_contain_text(".")
+    period_p50 = float(timing.get_by_role("row", name=re.compile("^Period")).locator("td").first.inner_text())
+    assert 5.0 < period_p50 < 20.0  # the 100 Hz loop's 10 ms period, as the server measured it
     # This server runs without the viser view (see conftest); the page says so instead of a blank frame.
     expect(page.locator("#viewer-msg")).to_have_text("The 3D view is not running on this server.")
 
