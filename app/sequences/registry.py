@@ -5,11 +5,16 @@ from __future__ import annotations
 from .base import ParamsInvalid, Sequence, SequenceParams, validate_params
 from .baseline import Baseline
 from .encoder_initialization import EncoderInitialization
+from .field_of_motion import FieldOfMotion
+from .kinematic_calibration import KinematicCalibration
 from .servo_steady_state import ServoSteadyState
+from .single_jacobian import SingleJacobian
+from .spatial_update import SpatialUpdate
 from .tracker_noise import TrackerNoise
 
 SEQUENCES: dict[str, type[Sequence]] = {cls.name: cls for cls in (
-    TrackerNoise, ServoSteadyState, Baseline, EncoderInitialization)}
+    TrackerNoise, ServoSteadyState, Baseline, EncoderInitialization,
+    FieldOfMotion, SingleJacobian, SpatialUpdate, KinematicCalibration)}
 
 
 class UnknownSequence(LookupError):
