@@ -59,8 +59,7 @@ class ServoSteadyState(Sequence):
         t0 = station.state().t_s
         times, points = [], []
         for i in range(params.points):
-            if i:
-                station.wait(params.interval_s)
+            station.wait(params.interval_s)  # a point at the end of each interval: 513 x 2 s = 1026 s
             points.append(station.measure(1)[0])
             times.append(station.state().t_s - t0)
             if i % 8 == 0 or i == params.points - 1:
@@ -73,7 +72,7 @@ class ServoSteadyState(Sequence):
         error = mean - np.asarray(target)
         summary = {"std_in": std.tolist(), "mean_in": mean.tolist(), "target_in": list(target),
                    "mean_error_in": float(np.linalg.norm(error)), "mean_error_xyz_in": error.tolist(),
-                   "points": int(len(p)), "duration_s": float(times[-1]),
+                   "points": int(len(p)), "duration_s": round(float(times[-1]), 6),
                    "thesis_std_in": list(TABLE_3_2_STD_IN)}
         series = {"t_s": times, "x_in": p[:, 0], "y_in": p[:, 1], "z_in": p[:, 2],
                   "dx_in": dev[:, 0], "dy_in": dev[:, 1], "dz_in": dev[:, 2]}

@@ -50,7 +50,7 @@ def test_servo_steady_state_jitter_is_of_the_thesis_order():
     result, station, _ = run("servo_steady_state", points=150)
     std = np.array(result.summary["std_in"])
     assert result.summary["points"] == 150
-    assert result.summary["duration_s"] == pytest.approx(298.0)
+    assert result.summary["duration_s"] == pytest.approx(300.0)
     # Table 3.2: 1e-4 in, an order above the tracker's own noise
     assert np.all(std > 3e-5) and np.all(std < 1e-3)
     assert std.max() > 1.3 * max(TABLE_3_1_STD_IN)
