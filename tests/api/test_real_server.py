@@ -77,7 +77,7 @@ def test_stream_over_a_real_websocket_and_jog_stop_on_close(server):
 
 def test_the_rest_scripting_example_runs_against_a_real_server(server):
     httpx.post(server.url + "/api/stop")
-    run = subprocess.run([sys.executable, "examples/rest_scripting.py", "--url", server.url, "--gain", "0.1",
+    run = subprocess.run([sys.executable, "examples/rest_scripting.py", "--url", server.url, "--gain", "0.05",
                           "--speed-limit", "30", "--samples", "3"], cwd=REPO, capture_output=True, text=True,
                          timeout=120)
     assert run.returncode == 0, run.stdout + run.stderr
