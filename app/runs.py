@@ -14,8 +14,8 @@
 - A worker that dies (killed, out of memory, an exception) marks its run 'failed' with the
   reason; the manager and the other runs carry on.
 
-No web framework here: the API layer maps UnknownSequence / UnknownRun to 404, ParamsInvalid to
-422 and RunRefused to 409.
+No web framework here: the API layer maps UnknownSequence / UnknownRun to 404, ParamsInvalid (an
+InvalidInput naming the field) to 422 and RunRefused (a CommandRefused) to 409.
 """
 
 from __future__ import annotations
@@ -31,6 +31,7 @@ from typing import Callable
 
 from sim.errors import InvalidInput
 
+from .cycle import CommandRefused
 from .sequences.base import CancelToken, Cancelled, execute
 from .sequences.registry import UnknownSequence, get_sequence, parse_params
 from .sequences.station import Station, StationAborted
@@ -44,8 +45,10 @@ REFUSED_LIVE_MODES = {"jogging": "the arm is being jogged; stop jogging first",
 PROGRESS_SEND_INTERVAL_S = 0.1
 
 
-class RunRefused(InvalidInput):
-    """A well-formed run that cannot start now (arm jogging/faulted/e-stopped, a live run active)."""
+class RunRefused(CommandRefused):
+    """A well-formed run that cannot start now (arm jogging/faulted/e-stopped, a live run active).
+
+    A CommandRefused, so the API's handler answers it 409 like any refused command."""
 
 
 class UnknownRun(LookupError):
