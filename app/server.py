@@ -9,18 +9,18 @@ starts at import time. One process, one worker: several workers would mean sever
 from __future__ import annotations
 
 import gc
-from contextlib import asynccontextmanager
+from contextlib import AsyncExitStack, asynccontextmanager
 from pathlib import Path
-from typing import Callable
+from typing import AsyncContextManager, Callable, Sequence
 
-from fastapi import FastAPI
+from fastapi import APIRouter, FastAPI
 from fastapi.responses import FileResponse
 from fastapi.staticfiles import StaticFiles
 
 from sim.lab import SimulatedLab
 
 from .api import controller_settings, encoders, motion, path, state, stream, system
-from .api.errors import BodyGuard, error_json, install_error_handlers
+from .api.errors import ERROR_RESPONSES, BodyGuard, error_json, install_error_handlers
 from .api.rendering import StateRenderer
 from .controller import ControllerSettings
 from .cycle import ControlCycle
@@ -28,6 +28,7 @@ from .live import LiveLoop
 from .settings import ServiceSettings
 
 LabFactory = Callable[[ServiceSettings], SimulatedLab]
+Service = Callable[[FastAPI], AsyncContextManager]  # e.g. a sequence runner that needs app.state.loop
 
 
 def static_dir() -> Path:
@@ -43,7 +44,11 @@ def default_lab(settings: ServiceSettings) -> SimulatedLab:
 
 
 def create_app(settings: ServiceSettings | None = None, lab_factory: LabFactory = default_lab,
-               static: Path | None = None) -> FastAPI:
+               static: Path | None = None, routers: Sequence[APIRouter] = (),
+               services: Sequence[Service] = ()) -> FastAPI:
+    """The console app. `routers` are included after the built-in ones (sequences, runs, ...);
+    each of `services` is entered after the loop starts, with the app (app.state.loop is
+    set), and exited before the loop stops, in reverse order."""
     settings = settings or ServiceSettings.from_env()
     static = static or static_dir()
 
@@ -66,7 +71,10 @@ def create_app(settings: ServiceSettings | None = None, lab_factory: LabFactory 
 
                 app.state.viewer = ArmViewer(loop, host=settings.host, port=settings.viewer_port)
                 app.state.viewer.start()
-            yield
+            async with AsyncExitStack() as stack:
+                for service in services:
+                    await stack.enter_async_context(service(app))
+                yield
         finally:
             if app.state.viewer is not None:
                 app.state.viewer.stop()
@@ -84,6 +92,8 @@ def create_app(settings: ServiceSettings | None = None, lab_factory: LabFactory 
     app.add_middleware(BodyGuard)
     for module in (system, state, motion, encoders, controller_settings, path, stream):
         app.include_router(module.router)
+    for router in routers:
+        app.include_router(router, responses=ERROR_RESPONSES)
 
     @app.get("/", include_in_schema=False)
     async def console_page():
