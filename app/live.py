@@ -86,6 +86,7 @@ class TimingStats:
     period_ms_p99: float
     period_ms_max: float
     lateness_ms_p50: float
+    lateness_ms_p90: float
     lateness_ms_p99: float
     lateness_ms_max: float
     compute_ms_p50: float
@@ -302,7 +303,7 @@ class LiveLoop:
             samples=len(late), rate_hz=self.cycle.controller.settings.loop_rate_hz,
             period_ms_p50=pct(period, 50), period_ms_p99=pct(period, 99),
             period_ms_max=float(period.max()) * ms if len(period) else 0.0,
-            lateness_ms_p50=pct(late, 50), lateness_ms_p99=pct(late, 99),
+            lateness_ms_p50=pct(late, 50), lateness_ms_p90=pct(late, 90), lateness_ms_p99=pct(late, 99),
             lateness_ms_max=float(late.max()) * ms if len(late) else 0.0,
             compute_ms_p50=pct(comp, 50), compute_ms_p99=pct(comp, 99),
             compute_ms_max=float(comp.max()) * ms if len(comp) else 0.0,

@@ -55,7 +55,8 @@ BARE_LOOP = textwrap.dedent("""
             deadline += (int((now - deadline) / period) + 1) * period
     late.sort()
     pick = lambda q: late[min(len(late) - 1, int(q * len(late)))] * 1e3
-    print(json.dumps({"samples": len(late), "lateness_ms_p50": pick(0.5), "lateness_ms_p99": pick(0.99),
+    print(json.dumps({"samples": len(late), "lateness_ms_p50": pick(0.5), "lateness_ms_p90": pick(0.9),
+                      "lateness_ms_p99": pick(0.99),
                       "lateness_ms_max": late[-1] * 1e3}))
 """)
 
@@ -284,6 +285,12 @@ def bench_live(duration_s: float = PHASE_S) -> dict:
         "wall_compute_fraction_100hz": loaded["wall_compute_fraction_p99"],
         "lateness_p99_ratio_100hz_switch5ms": default_switch["lateness_p99_ratio"],
         "lateness_p99_ms_100hz_switch5ms": default_switch["loop"]["lateness_ms_p99"],
+        # the GIL's share shows below the machine's stalls: the median and the 90th percentile
+        "lateness_p50_ms_100hz": loaded["loop"]["lateness_ms_p50"],
+        "lateness_p90_ms_100hz": loaded["loop"]["lateness_ms_p90"],
+        "lateness_p50_ms_100hz_switch5ms": default_switch["loop"]["lateness_ms_p50"],
+        "lateness_p90_ms_100hz_switch5ms": default_switch["loop"]["lateness_ms_p90"],
+        "bare_lateness_p90_ms_100hz": loaded["bare"]["lateness_ms_p90"],
         "polls_per_s": loaded["polls_per_s"],
         "stream_frames_per_s": loaded["stream_frames_per_s"],
         "overruns_100hz": loaded["loop"]["overruns"],
@@ -314,9 +321,12 @@ def format_live(f: dict) -> str:
         f"  overruns              {f['overruns_100hz']}",
         f"  e-stop                applied {f['estop_ticks']} tick(s) after the request at worst, median "
         f"{f['estop_ticks_median']} (target 1)",
-        f"100 Hz, same load, Python's default 5 ms switch interval",
+        "100 Hz, same load, Python's default 5 ms switch interval",
         f"  lateness p99          loop {f['lateness_p99_ms_100hz_switch5ms']:.3f} ms, ratio "
         f"{f['lateness_p99_ratio_100hz_switch5ms']:.2f}",
+        f"  lateness p50 / p90    switch 0.5 ms: {f['lateness_p50_ms_100hz']:.3f} / {f['lateness_p90_ms_100hz']:.3f} ms;"
+        f" 5 ms: {f['lateness_p50_ms_100hz_switch5ms']:.3f} / {f['lateness_p90_ms_100hz_switch5ms']:.3f} ms;"
+        f" bare p90 {f['bare_lateness_p90_ms_100hz']:.3f} ms",
         "1 kHz, no clients",
         f"  lateness p99          loop {f['lateness_p99_ms_1khz']:.3f} ms, bare {f['bare_lateness_p99_ms_1khz']:.3f} ms,"
         f" ratio {f['lateness_p99_ratio_1khz']:.2f} (target <= 2)",

@@ -119,6 +119,7 @@ class TimingOut(BaseModel):
     period_ms_p99: float
     period_ms_max: float
     lateness_ms_p50: float = Field(description="How late ticks started after their deadline, median")
+    lateness_ms_p90: float
     lateness_ms_p99: float
     lateness_ms_max: float
     compute_ms_p50: float = Field(description="Work per tick (lab step, commands, read-update-write)")
