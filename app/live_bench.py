@@ -11,7 +11,9 @@ bounded in time:
   then 20 e-stops during a jog, each answer saying how many ticks after the request it applied;
 - phase "100hz_switch5ms": the same load with Python's default 5 ms switch interval, to show
   what sys.setswitchinterval buys;
-- phase "1khz": the loop at 1 kHz with no clients.
+- phase "1khz": the loop at 1 kHz with no clients;
+- "gil": a LiveLoop in this process beside a pure-Python busy thread, at both switch
+  intervals, which isolates what sys.setswitchinterval does.
 
 Lateness is when a tick starts after its deadline; compute is the work of one tick (lab step,
 commands, read-update-write, snapshot).
@@ -261,6 +263,49 @@ async def _phase(rate_hz: float, switch_interval_s: float, load: bool, duration_
     return result
 
 
+def gil_contention(switch_interval_s: float, duration_s: float = 3.0) -> dict:
+    """Lateness of a LiveLoop in this process beside one pure-Python busy thread.
+
+    Isolates what the switch interval does: a thread that never sleeps holds the GIL until the
+    interpreter makes it hand over, every switch interval, so the control thread waits up to
+    that long after its sleep ends. (Under uvicorn the web threads are mostly idle, so the
+    effect there is smaller and drowned by this machine's stalls.)
+    """
+    import threading
+
+    from sim.lab import SimulatedLab
+
+    from .cycle import ControlCycle
+    from .live import LiveLoop
+
+    old = sys.getswitchinterval()
+    sys.setswitchinterval(switch_interval_s)
+    stop = threading.Event()
+
+    def busy() -> None:
+        x = 0
+        while not stop.is_set():
+            for _ in range(1000):
+                x += 1
+
+    loop = LiveLoop(ControlCycle(SimulatedLab(seed=0)))
+    worker = threading.Thread(target=busy, daemon=True)
+    try:
+        loop.start()
+        worker.start()
+        time.sleep(0.3)
+        loop.reset_timing().result(timeout=5)
+        time.sleep(duration_s)
+        t = loop.timing()
+    finally:
+        stop.set()
+        worker.join(2)
+        loop.stop()
+        sys.setswitchinterval(old)
+    return {"switch_interval_ms": switch_interval_s * 1e3, "lateness_ms_p50": t.lateness_ms_p50,
+            "lateness_ms_p90": t.lateness_ms_p90, "lateness_ms_p99": t.lateness_ms_p99}
+
+
 def bench_live(duration_s: float = PHASE_S) -> dict:
     """Run the three phases (about 40 s in all) and return the figures."""
     import tempfile
@@ -269,6 +314,7 @@ def bench_live(duration_s: float = PHASE_S) -> dict:
         loaded = asyncio.run(_phase(100.0, 0.0005, True, duration_s, data_dir, estops=True))
         default_switch = asyncio.run(_phase(100.0, 0.005, True, duration_s, data_dir))
         fast = asyncio.run(_phase(1000.0, 0.0005, False, duration_s, data_dir))
+    gil_short, gil_default = gil_contention(0.0005), gil_contention(0.005)
     estop = loaded.pop("estop_ticks")
     return {
         "lateness_p99_ratio_100hz": loaded["lateness_p99_ratio"],
@@ -295,8 +341,13 @@ def bench_live(duration_s: float = PHASE_S) -> dict:
         "stream_frames_per_s": loaded["stream_frames_per_s"],
         "overruns_100hz": loaded["loop"]["overruns"],
         "overruns_1khz": fast["loop"]["overruns"],
+        "gil_busy_thread_lateness_p50_ms_switch05ms": gil_short["lateness_ms_p50"],
+        "gil_busy_thread_lateness_p50_ms_switch5ms": gil_default["lateness_ms_p50"],
+        "gil_busy_thread_lateness_p90_ms_switch05ms": gil_short["lateness_ms_p90"],
+        "gil_busy_thread_lateness_p90_ms_switch5ms": gil_default["lateness_ms_p90"],
         "phase_s": duration_s,
-        "phases": {"100hz": loaded, "100hz_switch5ms": default_switch, "1khz": fast},
+        "phases": {"100hz": loaded, "100hz_switch5ms": default_switch, "1khz": fast,
+                   "gil_switch05ms": gil_short, "gil_switch5ms": gil_default},
     }
 
 
@@ -331,5 +382,9 @@ def format_live(f: dict) -> str:
         f"  lateness p99          loop {f['lateness_p99_ms_1khz']:.3f} ms, bare {f['bare_lateness_p99_ms_1khz']:.3f} ms,"
         f" ratio {f['lateness_p99_ratio_1khz']:.2f} (target <= 2)",
         f"  compute per tick      p99 {f['compute_fraction_1khz']:.1%} of the period; overruns {f['overruns_1khz']}",
+        "100 Hz in one process beside a pure-Python busy thread (the GIL alone)",
+        f"  lateness p50 / p90    switch 0.5 ms: {p['gil_switch05ms']['lateness_ms_p50']:.3f} / "
+        f"{p['gil_switch05ms']['lateness_ms_p90']:.3f} ms;  5 ms: {p['gil_switch5ms']['lateness_ms_p50']:.3f} / "
+        f"{p['gil_switch5ms']['lateness_ms_p90']:.3f} ms",
     ]
     return "\n".join(lines)
