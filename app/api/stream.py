@@ -2,7 +2,7 @@
 
 Server -> client: each state as a StateOut JSON object (as GET /api/state), `hz` times a second
 (`?hz=`, 1-100, default 30). Replies to client messages carry a "type" field: {"type": "ack",
-"mode": ..., "tick": ...} or {"type": "error", ...ErrorResponse}.
+"mode": ..., "tick": ...} or {"type": "error", "status": 409|422|503, ...ErrorResponse}.
 Client -> server: {"type": "jog", ...the POST /api/jog body} (renew it within timeout_ms to keep
 moving) and {"type": "stop"}. A jog held over this socket stops the moment the socket closes.
 """
@@ -36,8 +36,9 @@ def _stop_if_jogging(c: ControlCycle) -> None:
         c.stop()
 
 
-def _error(detail: str, field: str | None = None, items=None) -> str:
-    return json.dumps({"type": "error", **error_body(detail, field, items)})
+def _error(detail: str, field: str | None = None, items=None, status: int = 422) -> str:
+    """An ErrorResponse with "type": "error" and the HTTP status the same request would get."""
+    return json.dumps({"type": "error", "status": status, **error_body(detail, field, items)})
 
 
 async def _handle(message: str, loop: LiveLoop, websocket: WebSocket) -> tuple[str, bool]:
@@ -67,10 +68,10 @@ async def _handle(message: str, loop: LiveLoop, websocket: WebSocket) -> tuple[s
         return _error(f"{items[0].field}: {items[0].message}" if items[0].field else items[0].message,
                       items[0].field, items), False
     except InvalidInput as exc:
-        kind = "refused" if isinstance(exc, CommandRefused) else "invalid_input"
-        return _error(str(exc), exc.field), False
+        return _error(str(exc), exc.field, status=409 if isinstance(exc, CommandRefused) else 422), False
     except asyncio.TimeoutError:
-        return _error("the control loop did not take the command in time"), False
+        future.cancel()
+        return _error("the control loop did not take the command in time", status=503), False
     return json.dumps({"type": "ack", "mode": mode, "tick": tick}), jogged
 
 

@@ -66,7 +66,13 @@ def test_socket_messages_are_validated_like_the_rest_api(client):
                 msg = json.loads(ws.receive_text())
                 if msg.get("type") == "error":
                     break
-            assert msg["field"] == field and msg["detail"], msg
+            assert msg["field"] == field and msg["detail"] and msg["status"] == 422, msg
+        ws.send_text('{"type": "jog", "mode": "cartesian", "axis": "x", "direction": 1, "speed_in_s": 0.5}')
+        while True:
+            msg = json.loads(ws.receive_text())
+            if msg.get("type") == "error":
+                break
+        assert msg["status"] == 409 and "zeroed" in msg["detail"]  # as POST /api/jog would answer
         ws.send_text('{"type": "stop"}')
         while True:
             msg = json.loads(ws.receive_text())
