@@ -18,6 +18,12 @@ def _bench(args) -> int:
         figures = bench_live()
         print(json.dumps(figures) if args.json else format_live(figures))
         return 0
+    if args.campaign:
+        from .sequences.campaign import bench_campaign, format_campaign
+
+        figures = bench_campaign()
+        print(json.dumps(figures) if args.json else format_campaign(figures))
+        return 0
     from . import bench
 
     figures = bench.bench_core()
@@ -36,6 +42,7 @@ def build_parser() -> argparse.ArgumentParser:
     b = sub.add_parser("bench", help="print speed figures (controller, simulation, live loop)")
     b.add_argument("--json", action="store_true", help="print one JSON object")
     b.add_argument("--live", action="store_true", help="measure the live control loop under load")
+    b.add_argument("--campaign", action="store_true", help="time the whole offline campaign (wingbox run --all)")
     b.set_defaults(func=_bench)
 
     from .sequences.cli import add_run_parser

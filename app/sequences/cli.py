@@ -29,6 +29,8 @@ def add_run_parser(sub) -> None:
     p.add_argument("--seed", type=int, default=0, help="seed of the simulated lab (default 0)")
     p.add_argument("--list", action="store_true", help="list the sequences and their parameters, then exit")
     p.add_argument("--no-charts", action="store_true", help="skip the PNGs (faster)")
+    p.add_argument("--all", action="store_true", help="run the whole campaign (every sequence, defaults) into "
+                                                      "--out DIR, one folder each, with one progress bar")
     p.set_defaults(func=_run)
 
 
@@ -124,6 +126,14 @@ def _list() -> int:
 def _run(args) -> int:
     if args.list:
         return _list()
+    if args.all:
+        if args.sequence or args.param or args.out is None or args.seed < 0:
+            print("wingbox run --all: give --out DIR (and optionally --seed N, --no-charts), no sequence or "
+                  "--param", file=sys.stderr)
+            return USAGE_ERROR
+        from .campaign import run_all_command
+
+        return run_all_command(args.out, args.seed, charts=not args.no_charts)
     from .base import ParamsInvalid, execute
     from .registry import UnknownSequence, get_sequence, parse_params
     from .station import OfflineStation

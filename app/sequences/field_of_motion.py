@@ -310,8 +310,9 @@ def field_of_motion_result(params: FieldOfMotionParams, data: FieldOfMotionData,
     series: dict[str, object] = {}
     charts: list[ChartSpec] = []
 
-    # Figure 3.9: the path schematic (x-y): start tip, the rows, trial 1's tracker path.
-    xs, cols = [], {"start": [], "far": [], "near": [], "path_far": [], "path_near": [], "arm": []}
+    # Figure 3.9: the path schematic (x-y): trial 1's tracker path (every 5th point), the arm at
+    # the start pose, the start tip and the rows' points (drawn last, on top).
+    xs, cols = [], {"path_far": [], "path_near": [], "arm": [], "start": [], "far": [], "near": []}
 
     def add(kind, pts):
         pts = np.asarray(pts, dtype=float).reshape(-1, 3)
@@ -319,20 +320,21 @@ def field_of_motion_result(params: FieldOfMotionParams, data: FieldOfMotionData,
             cols[name].extend(pts[:, 1] if name == kind else [math.nan] * len(pts))
         xs.extend(pts[:, 0])
 
+    for row in ROWS:
+        first = [s for s in data.of(row) if s.trial == 0 and len(s.points_in)]
+        if first:
+            add(f"path_{row}", np.vstack([s.points_in for s in first])[::5])
     add("arm", joint_origins(ArmParameters(), data.start_pose_rad)[1:])
     add("start", [data.start_tip_in])
     for row in ROWS:
         add(row, data.rows[row])
-        first = [s for s in data.of(row) if s.trial == 0 and len(s.points_in)]
-        if first:
-            add(f"path_{row}", np.vstack([s.points_in for s in first]))
     series["schematic_x_in"] = xs
     for name, col in cols.items():
         series[f"schematic_{name}_y_in"] = col
     charts.append(ChartSpec("Field of motion: path schematic (trial 1's tracker points)", "schematic_x_in",
                             tuple(f"schematic_{n}_y_in" for n in cols), "x (in)", "y (in)", kind="scatter",
-                            y_labels=("start tip", "far-field points", "near-field points", "far-field path",
-                                      "near-field path", "arm at the start pose (joints)"), equal_axes=True))
+                            y_labels=("far-field path", "near-field path", "arm at the start pose (joints)",
+                                      "start tip", "far-field points", "near-field points"), equal_axes=True))
 
     # Figures 3.10-3.11: relative x and y vs time per point, measured mean and simulation.
     deviation = {row: [] for row in ROWS}

@@ -50,17 +50,17 @@ from .field_of_motion import (FieldOfMotionData, FieldOfMotionParams, averaged_p
                               steady_state_summary)
 from .station import Station
 
-SWEEP_DEG = ((-30.0, 30.0), (-45.0, 45.0), (-45.0, 45.0), (-60.0, 60.0))  # per joint: arc of the circle fit
+SWEEP_DEG = ((-20.0, 20.0), (-30.0, 30.0), (-30.0, 30.0), (-45.0, 45.0))  # per joint: arc of the circle fit
 IDENT_X_IN = (10.0, 12.0, 14.0, 16.0, 18.0, 18.8)
 IDENT_Y_IN = (-5.0, -2.5, 0.0, 2.5, 5.0)
-IDENT_Z_IN = (2.46, 1.0, 3.9)  # joint 4 level, tipped down, tipped up (about -+27 deg)
+IDENT_Z_IN = (2.46, 0.2, 4.7)  # joint 4 level, tipped down, tipped up (about -+45 deg)
 THESIS_ERROR_IN = 1e-2
 
 
 class KinematicCalibrationParams(SequenceParams):
     sweeps_per_joint: int = Field(5, ge=1, le=50, description="Circle-fit sweeps of each joint, averaged "
                                                              "(3.2.4: 5)")
-    sweep_spacing_in: float = Field(0.02, gt=0.0, le=1.0, allow_inf_nan=False,
+    sweep_spacing_in: float = Field(0.05, gt=0.0, le=1.0, allow_inf_nan=False,
                                     description="The tracker reports a point every this much travel during a "
                                                 "sweep, inches")
     identification_x_in: list[float] = Field(list(IDENT_X_IN), min_length=1, max_length=50,

@@ -81,7 +81,7 @@ class SpatialUpdateParams(SequenceParams):
     window_s: float = Field(10.0, gt=0.0, le=600.0, allow_inf_nan=False,
                             description="The final error is the largest distance from the target over the "
                                         "last this many seconds, seconds")
-    sample_s: float = Field(0.02, ge=0.01, le=1.0, allow_inf_nan=False,
+    sample_s: float = Field(0.05, ge=0.01, le=1.0, allow_inf_nan=False,
                             description="Time between tracker points of the traced path, seconds")
     initialize_encoders: bool = Field(True, description="Run the tracker-guided encoder initialization (3.2.3) "
                                                         "first; off only if the encoders are already zeroed")
