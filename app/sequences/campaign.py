@@ -45,10 +45,12 @@ class SequenceOutcome:
     elapsed_s: float = 0.0  # wall time in its worker, outputs included
     arm_time_s: float = 0.0
     files: list[str] = field(default_factory=list)
+    cpu_s: float = 0.0  # CPU time of its worker for it, outputs included
+    worker: int = 0  # the worker's process id
 
     def to_json(self) -> dict:
         return {"status": self.status, "summary": self.summary, "error": self.error, "elapsed_s": self.elapsed_s,
-                "arm_time_s": self.arm_time_s, "files": self.files}
+                "arm_time_s": self.arm_time_s, "cpu_s": self.cpu_s, "files": self.files}
 
 
 @dataclass
@@ -63,11 +65,24 @@ class CampaignResult:
         return {name: o.summary for name, o in self.outcomes.items()}
 
     @property
+    def cpu_s(self) -> float:
+        return sum(o.cpu_s for o in self.outcomes.values())
+
+    @property
+    def busiest_worker_cpu_s(self) -> float:
+        """CPU time of the busiest worker: the campaign's length on cores it has to itself."""
+        per: dict[int, float] = {}
+        for o in self.outcomes.values():
+            per[o.worker] = per.get(o.worker, 0.0) + o.cpu_s
+        return max(per.values(), default=0.0)
+
+    @property
     def ok(self) -> bool:
         return all(o.status == "done" for o in self.outcomes.values())
 
     def to_json(self) -> dict:
-        return {"total_s": self.total_s, "workers": self.workers, "seed": self.seed,
+        return {"total_s": self.total_s, "workers": self.workers, "seed": self.seed, "cpu_s": self.cpu_s,
+                "busiest_worker_cpu_s": self.busiest_worker_cpu_s,
                 "sequences": {name: o.to_json() for name, o in self.outcomes.items()}}
 
 
@@ -82,7 +97,7 @@ def _worker(tasks, events, seed: int, out_dir: str | None, charts: bool) -> None
         name = tasks.get()
         if name is None:
             return
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         last = [0.0]
 
         def report(fraction: float, step: str, name=name) -> None:
@@ -102,10 +117,11 @@ def _worker(tasks, events, seed: int, out_dir: str | None, charts: bool) -> None
                 meta = {"sequence": name, "mode": "offline", "seed": seed, "params": params.model_dump(mode="json"),
                         "elapsed_s": time.perf_counter() - t0, "arm_time_s": arm_time}
                 files = [str(p) for p in write_outputs(Path(out_dir) / name, result, meta, charts=charts)]
-            events.put(("done", name, result.summary, time.perf_counter() - t0, arm_time, files))
+            events.put(("done", name, result.summary, time.perf_counter() - t0, arm_time, files,
+                        time.process_time() - c0, os.getpid()))
         except BaseException as exc:  # one failed sequence must not stop the campaign
             detail = "".join(traceback.format_exception_only(type(exc), exc)).strip()
-            events.put(("failed", name, detail, time.perf_counter() - t0))
+            events.put(("failed", name, detail, time.perf_counter() - t0, time.process_time() - c0, os.getpid()))
             if isinstance(exc, KeyboardInterrupt):
                 return
 
@@ -179,14 +195,14 @@ def run_campaign(out_dir: Path | str | None, progress: Callable[[float, str], No
                 if progress is not None:
                     progress(overall(), f"{name}: {event[3]}")
             elif kind == "done":
-                _, _, summary, elapsed, arm_time, files = event
-                outcomes[name] = SequenceOutcome(name, "done", summary, None, elapsed, arm_time, files)
+                _, _, summary, elapsed, arm_time, files, cpu, pid = event
+                outcomes[name] = SequenceOutcome(name, "done", summary, None, elapsed, arm_time, files, cpu, pid)
                 fractions[name] = 1.0
                 if progress is not None:
                     progress(overall(), f"{name}: done in {elapsed:.1f} s ({len(outcomes)} of {len(names)})")
             else:
-                _, _, detail, elapsed = event
-                outcomes[name] = SequenceOutcome(name, "failed", None, detail, elapsed)
+                _, _, detail, elapsed, cpu, pid = event
+                outcomes[name] = SequenceOutcome(name, "failed", None, detail, elapsed, cpu_s=cpu, worker=pid)
                 fractions[name] = 1.0
                 if progress is not None:
                     progress(overall(), f"{name}: FAILED: {detail}")
@@ -205,11 +221,12 @@ def run_campaign(out_dir: Path | str | None, progress: Callable[[float, str], No
 
 # -- `wingbox run --all` and `wingbox bench --campaign` ---------------------------------------------
 def format_outcomes(result: CampaignResult) -> str:
-    lines = [f"{'sequence':24s} {'status':7s} {'wall s':>7s} {'arm s':>7s}"]
+    lines = [f"{'sequence':24s} {'status':7s} {'wall s':>7s} {'cpu s':>7s} {'arm s':>7s}"]
     for name, o in result.outcomes.items():
-        lines.append(f"{name:24s} {o.status:7s} {o.elapsed_s:7.1f} {o.arm_time_s:7.0f}"
+        lines.append(f"{name:24s} {o.status:7s} {o.elapsed_s:7.1f} {o.cpu_s:7.1f} {o.arm_time_s:7.0f}"
                      + (f"  {o.error}" if o.error else ""))
-    lines.append(f"campaign: {result.total_s:.1f} s on {result.workers} workers")
+    lines.append(f"campaign: {result.total_s:.1f} s on {result.workers} workers ({result.cpu_s:.1f} s of CPU, "
+                 f"{result.busiest_worker_cpu_s:.1f} s in the busiest worker)")
     return "\n".join(lines)
 
 
@@ -240,16 +257,21 @@ def bench_campaign(seed: int = 0) -> dict:
     with tempfile.TemporaryDirectory(prefix="wingbox-campaign-") as tmp:
         result = run_campaign(Path(tmp), None, seed=seed)
     return {"campaign_s": result.total_s, "workers": result.workers, "cpu_count": os.cpu_count(),
-            "all_done": result.ok,
-            "sequences": {n: {"status": o.status, "elapsed_s": o.elapsed_s, "arm_time_s": o.arm_time_s}
-                          for n, o in result.outcomes.items()},
+            "load_average_1min": os.getloadavg()[0], "all_done": result.ok,
+            # On cores of its own the campaign would take about the busiest worker's CPU time:
+            # quoted beside campaign_s because the machine is shared.
+            "cpu_s": result.cpu_s, "busiest_worker_cpu_s": result.busiest_worker_cpu_s,
+            "sequences": {n: {"status": o.status, "elapsed_s": o.elapsed_s, "cpu_s": o.cpu_s,
+                              "arm_time_s": o.arm_time_s} for n, o in result.outcomes.items()},
             "arm_time_s": sum(o.arm_time_s for o in result.outcomes.values()),
             "target_s": 30.0}
 
 
 def format_campaign(figures: dict) -> str:
-    lines = [f"{n:24s} {s['status']:7s} {s['elapsed_s']:7.1f} s wall  {s['arm_time_s']:7.0f} s arm"
-             for n, s in figures["sequences"].items()]
+    lines = [f"{n:24s} {s['status']:7s} {s['elapsed_s']:7.1f} s wall {s['cpu_s']:7.1f} s CPU "
+             f"{s['arm_time_s']:7.0f} s arm" for n, s in figures["sequences"].items()]
     lines.append(f"whole campaign: {figures['campaign_s']:.1f} s on {figures['workers']} workers "
-                 f"({figures['arm_time_s']:.0f} s of arm time; target < {figures['target_s']:g} s)")
+                 f"({figures['arm_time_s']:.0f} s of arm time; target < {figures['target_s']:g} s); "
+                 f"{figures['cpu_s']:.1f} s of CPU, {figures['busiest_worker_cpu_s']:.1f} s in the busiest worker; "
+                 f"load average {figures['load_average_1min']:.1f} on {figures['cpu_count']} cores")
     return "\n".join(lines)

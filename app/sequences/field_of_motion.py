@@ -253,17 +253,28 @@ def average_trials(segments: list[Segment]) -> PointAverage:
 
 def simulate_overlay(data: FieldOfMotionData, averages: dict[tuple[str, int], PointAverage], settings
                      ) -> dict[tuple[str, int], tuple[np.ndarray, np.ndarray]]:
-    """The ideal arm from the start pose, each move run for the base trial's cut-off time."""
+    """The ideal arm from the start pose, each move run for the base trial's cut-off time.
+
+    Returns per (row, point) the times since the command and the relative position (commanded
+    minus true tip), every SIM_DECIMATE ticks.
+    """
     out = {}
     for row, targets in data.rows.items():
         runner = OfflineRunner.ideal(settings=settings)
         runner.start_at(data.start_pose_rad)
+        cycle, lab, arm = runner.cycle, runner.lab, runner.lab.arm
+        dt = cycle.period_s
         for k, target in enumerate(targets):
-            t0 = runner.time_s
-            runner.cycle.move_to(tuple(float(v) for v in target))
-            trace = runner.run(averages[(row, k)].cutoff_s, record=True)
-            sel = slice(None, None, SIM_DECIMATE)
-            out[(row, k)] = (trace.t_s[sel] - t0, np.asarray(target)[None, :] - trace.tip_true_in[sel])
+            t0 = lab.time_s
+            cycle.move_to(tuple(float(v) for v in target))
+            times, tips = [], []
+            for i in range(int(math.ceil(averages[(row, k)].cutoff_s / dt - 1e-9))):
+                if i % SIM_DECIMATE == 0:
+                    times.append(lab.time_s - t0)
+                    tips.append(arm.true_point("tip"))
+                cycle.tick(lab.time_s, dt)  # OfflineRunner.tick, inlined: the overlay's hot loop
+                lab.step(dt)
+            out[(row, k)] = (np.asarray(times), np.asarray(target)[None, :] - np.asarray(tips))
     return out
 
 
