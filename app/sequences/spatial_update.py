@@ -16,19 +16,27 @@ spatial policy, and is measured with the tracker at the tool tip every `sample_s
 
 Per run:
 - `max_line_deviation_in`: the largest distance of a tracker point from the straight line
-  through the start tip and the target, over the whole run;
+  through the measured start point and the target, over the whole run (it includes the ~0.02 in
+  kinematic error the tracker sees; `max_line_deviation_fk_in` is the same in the controller's
+  own view, the FK of the encoder angles, without it);
 - `final_error_in`: the largest distance from the target over the last `window_s` of the run:
-  the settled error when the tip converges, the bounce amplitude when it does not;
+  the settled error when the tip converges (the kinematic error), the bounce when it does not;
+- `bounce_amplitude_in`: the largest distance of the tip from its own mean position over that
+  window, the bounce without the kinematic error (tracker noise and drive jitter, ~5e-4 in, when
+  it converges); `window_speed_in_s`: the tip's mean speed over the window;
 - the traced x-y path (one chart per interval, like Figures 3.15-3.17 and B.1-B.20).
+At the default velocity limits the tip moves up to ~0.024 in per tick (2.4 in/s), so intervals below that
+(0.006 to 0.02 in) update at nearly every tick while the tip is fast.
 
 The open question. What the controller holds between updates is a setting
 (ControllerSettings.spatial_hold): "velocity", the whole joint velocity command computed at the
 last update, or "inverse", only the inverse Jacobian, applied every tick to the present error.
 The sweep runs under each holding, and a second sweep runs a few intervals at several gains.
-`bounce_holding` in the summary is the holding whose final error grows with the interval to
-more than ten times the other's (computed from the runs, None if neither does); the top-level
-`intervals_in`, `max_line_deviation_in` and `final_error_in` are that holding's (the thesis's
-behaviour), `by_holding` has both, and `gain_sweep` has amplitude against gain per interval.
+`bounce_holding` in the summary is the holding whose bounce amplitude at intervals of 0.1 in and
+more is over ten times the other's and grows with the interval (computed from the runs, None if
+neither does); the top-level `intervals_in`, `max_line_deviation_in`, `final_error_in` and
+`bounce_amplitude_in` are that holding's (the thesis's behaviour), `by_holding` has both,
+`gain_sweep` has amplitude and speed against gain per interval, and `answer` says it in words.
 The controller's settings are restored at the end.
 """
 
@@ -56,7 +64,10 @@ THESIS_INTERVALS_IN = (0.006, 0.01, 0.015, 0.02, 0.10, 0.15, 0.20, 0.25, 0.30, 0
 HOLDINGS = ("velocity", "inverse")
 Holding = Literal["velocity", "inverse"]
 BOUNCE_RATIO = 10.0  # a holding "bounces" when its final error is this many times the other's
-GOOD_LINE_TRACKING_IN = 0.05  # line deviation the thesis would call minimal, for `line_tracking_good_up_to_in`
+# Line tracking counts as good while the largest deviation stays within 2% of the move's length
+# (0.12 in here; 0.018 in of it is the kinematic error the tracker sees at every interval), for
+# `line_tracking_good_up_to_in`. A choice: the deviations themselves are in the summary.
+GOOD_LINE_FRACTION = 0.02
 
 
 class SpatialUpdateParams(SequenceParams):
@@ -224,11 +235,13 @@ def _result(params: SpatialUpdateParams, base: ControllerSettings, start_tip, ta
         return next(r for r in runs if r.holding == h and r.interval_in == s and r.gain == g)
 
     intervals = list(params.intervals_in)
+    length = float(np.linalg.norm(np.asarray(target) - start_tip))
     by_holding = {}
     for h in params.holdings:
         rs = [find(h, s, base.gain) for s in intervals]
         by_holding[h] = {"intervals_in": intervals, **{f: [getattr(r, f) for r in rs] for f in FIELDS}}
-        by_holding[h]["line_tracking_good_up_to_in"] = _good_up_to(intervals, by_holding[h]["max_line_deviation_in"])
+        by_holding[h]["line_tracking_good_up_to_in"] = _good_up_to(intervals, by_holding[h]["max_line_deviation_in"],
+                                                                   GOOD_LINE_FRACTION * length)
     bouncing = bounce_holding({h: v["bounce_amplitude_in"] for h, v in by_holding.items()}, intervals)
     main = bouncing or ("velocity" if "velocity" in by_holding else params.holdings[0])
     gain_sweep = {h: {f"{s:g}": {"interval_in": s, "gains": list(params.gain_sweep_gains),
@@ -244,7 +257,7 @@ def _result(params: SpatialUpdateParams, base: ControllerSettings, start_tip, ta
         "line_tracking_good_up_to_in": by_holding[main]["line_tracking_good_up_to_in"],
         "by_holding": by_holding, "gain_sweep": gain_sweep,
         "gain": base.gain, "start_tip_in": np.asarray(start_tip).tolist(), "target_in": list(target),
-        "move_length_in": float(np.linalg.norm(np.asarray(target) - start_tip)),
+        "move_length_in": length, "good_line_tracking_within_in": GOOD_LINE_FRACTION * length,
         "run_s": params.run_s, "window_s": params.window_s,
         "thesis": {"line_tracking_good_up_to_in": 0.5,
                    "bounce": "visible for intervals above ~1e-2 in, worst at 6 in (3.4.3, 4.2)"},
@@ -313,11 +326,11 @@ def _result(params: SpatialUpdateParams, base: ControllerSettings, start_tip, ta
     return Result(summary, series, charts)
 
 
-def _good_up_to(intervals, deviations) -> float | None:
-    """The largest interval up to which every deviation stays within GOOD_LINE_TRACKING_IN."""
+def _good_up_to(intervals, deviations, within_in: float) -> float | None:
+    """The largest interval up to which every deviation stays within `within_in`."""
     good = None
     for s, d in sorted(zip(intervals, deviations)):
-        if d > GOOD_LINE_TRACKING_IN:
+        if d > within_in:
             break
         good = s
     return good
