@@ -58,6 +58,7 @@ function onConnection(up, detail) {
   setClass(conn, "up", up);
   setClass(conn, "down", !up);
   setText($("#conn-text"), up ? "Live" : detail);
+  setClass($(".status-panel"), "stale", !up); // the figures shown are the last ones received
   if (!up) jog.stop("connection lost");
   updateMotionEnabled();
 }

@@ -166,18 +166,26 @@ def test_holding_a_joint_jog_button_moves_the_joint_and_release_stops_it(page, c
     assert back < stopped - 0.5
 
 
-def test_jog_stops_when_the_pointer_leaves_the_button_or_the_window_loses_focus(page, console_server):
+def test_jog_stops_on_pointer_leave_pointer_cancel_window_blur_and_hidden_tab(page, console_server):
     open_console(page, console_server.url)
     button = page.get_by_role("button", name="Jog J2 +")
-    for leave in ("pointer leaves", "window blur"):
+    for leave in ("pointer leaves", "pointer cancel", "window blur", "tab hidden"):
         before = wait_still(page, 2)
         button.hover()
         page.mouse.down()
         wait_until(lambda: joint_deg(page, 2) > before + 0.2, what=f"J2 moving before '{leave}'")
         if leave == "pointer leaves":
             page.mouse.move(5, 700)  # off the button, mouse still down
-        else:
+        elif leave == "pointer cancel":  # what a touch screen sends when it takes the gesture over
+            button.dispatch_event("pointercancel")
+        elif leave == "window blur":
             page.evaluate("window.dispatchEvent(new Event('blur'))")
+        else:
+            page.evaluate("""() => {
+                Object.defineProperty(document, 'visibilityState', { value: 'hidden', configurable: true });
+                document.dispatchEvent(new Event('visibilitychange'));
+                delete document.visibilityState;
+            }""")
         stopped = wait_still(page, 2)
         time.sleep(0.4)
         assert abs(joint_deg(page, 2) - stopped) < 0.02, f"J2 kept moving after '{leave}'"
@@ -365,3 +373,27 @@ def test_status_panel_reuses_its_nodes_while_streaming(page, console_server):
     time.sleep(1.0)
     assert page.evaluate("window.wingbox.frames") > frames0 + 10, "the panel should have re-rendered"
     assert page.evaluate(count) == n0
+
+
+def test_before_zeroing_a_cartesian_jog_is_refused_with_the_servers_reason(browser, tmp_path):
+    # A server of its own: the shared one has its encoders zeroed by the move test.
+    from .harness import ConsoleServer
+
+    with ConsoleServer(tmp_path / "data", viewer=False) as server:
+        context = browser.new_context(viewport={"width": 1600, "height": 1200})
+        try:
+            page = context.new_page()
+            open_console(page, server.url)
+            expect(page.locator("#st-joints td.flag")).to_have_text(["no"] * 4)
+            button = page.get_by_role("button", name="Jog +Y")
+            button.hover()
+            page.mouse.down()
+            expect(page.locator("#jog-msg")).to_contain_text("zeroed")
+            expect(button).not_to_have_class(re.compile(r"\bheld\b"))  # the page let go of the jog
+            page.mouse.up()
+            assert mode(page) == "idle"
+            # A Cartesian move is refused too, with the message in the move form.
+            page.get_by_role("button", name="Move to point").click()
+            expect(page.locator("#move-form .form-error")).to_contain_text("zeroed")
+        finally:
+            context.close()
