@@ -24,6 +24,8 @@ from .controller import (ZERO4, ControlOutput, Controller, ControllerSettings, S
 
 LoopMode = Literal["idle", "moving", "joint_moving", "jogging", "stopping", "estopped", "fault"]
 STOPPED_SPEED_RAD_S = 0.01 * DEG  # below this on every joint the arm counts as still
+STILL_WINDOW_S = 0.1  # ... over this window, allowing the drives' hold jitter
+HOLD_JITTER_ALLOWANCE_COUNTS = 20
 
 
 class CommandRefused(InvalidInput):
@@ -60,6 +62,9 @@ class ControlCycle:
         self.q_rad = self._angles(self.counts)
         self._prev_q = self.q_rad
         self._speed_ok_dt = 0.0
+        self._still_anchor: tuple[float, ...] | None = None
+        self._still_band_rad = tuple(STOPPED_SPEED_RAD_S * STILL_WINDOW_S + HOLD_JITTER_ALLOWANCE_COUNTS * r
+                                     for r in self._rad_per_count)
         self.last: TickResult | None = None
         self.injected_fault: str | None = None  # test hook: "exception" or "nan_encoder"
 
@@ -122,16 +127,25 @@ class ControlCycle:
         return result
 
     def _track_stopping(self, q, dt: float) -> None:
-        prev, self._prev_q, self.q_rad = self._prev_q, q, q
+        """Leave "stopping" once every joint has stayed within a small band for a window.
+
+        A displacement band over a window, not a per-tick speed, because the drives' position
+        hold jitters by a few counts (joint 4 by about 4): a per-tick test would never see the
+        arm as still.
+        """
+        self._prev_q = self.q_rad = q
         if self.mode != "stopping" or dt <= 0:
             return
-        limit = STOPPED_SPEED_RAD_S * dt
-        if all(abs(q[i] - prev[i]) <= limit + self._rad_per_count[i] for i in range(JOINT_COUNT)):
-            self._speed_ok_dt += dt
-            if self._speed_ok_dt >= 0.05:
-                self.mode = "idle"
-        else:
+        anchor = self._still_anchor
+        band = self._still_band_rad
+        if anchor is None or any(abs(q[i] - anchor[i]) > band[i] for i in range(JOINT_COUNT)):
+            self._still_anchor = q
             self._speed_ok_dt = 0.0
+            return
+        self._speed_ok_dt += dt
+        if self._speed_ok_dt >= STILL_WINDOW_S:
+            self.mode = "idle"
+            self._still_anchor = None
 
     # -- commands (between ticks, on the loop's thread) ---------------------------------------------
     def _require_motion_allowed(self) -> None:
@@ -180,6 +194,7 @@ class ControlCycle:
         if self.mode not in ("estopped", "fault"):
             self.mode = "stopping"
             self._speed_ok_dt = 0.0
+            self._still_anchor = None
 
     def estop(self) -> None:
         """Latched emergency stop: zero velocity from this tick on, until reset()."""

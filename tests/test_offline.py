@@ -508,3 +508,35 @@ def test_field_of_motion_error_is_1e_2_before_calibration_and_mostly_geometric()
     after = field_errors(seed=0, params=ArmConfig.lab(0).true)
     assert np.all(after < 1e-3), after
     assert np.all(after < before / 10)
+
+
+def test_controlled_stop_ends_in_idle_on_the_jittery_lab_arm():
+    """Joint 4's hold jitters by ~4 counts a tick: "stopping" must still end once the arm is still."""
+    runner = OfflineRunner(SimulatedLab(seed=3))
+    runner.zero_at_true_zero()
+    runner.cycle.jog_joint((0.1, 0.1, 0.1, 0.1), timeout_s=5.0)
+    runner.run(1.0)
+    runner.cycle.stop()
+    assert runner.cycle.mode == "stopping"
+    runner.run(0.1)
+    assert runner.cycle.mode == "stopping"  # still decelerating from 5.7 deg/s
+    runner.run(1.5)
+    assert runner.cycle.mode == "idle"
+    # Really still: over half a second the shafts wander by the hold jitter only (<= 0.01 deg).
+    before = runner.lab.arm.shaft_angles_rad
+    runner.run(0.5)
+    after = runner.lab.arm.shaft_angles_rad
+    assert max(abs(a - b) for a, b in zip(after, before)) < 0.01 * DEG
+
+
+def test_stopping_is_not_declared_while_the_arm_still_creeps():
+    runner = OfflineRunner(SimulatedLab(seed=3))
+    runner.zero_at_true_zero()
+    runner.cycle.stop()
+    runner.cycle.mode = "stopping"
+    # A creep of 0.5 deg/s on joint 2 is motion, whatever the jitter allowance.
+    for _ in range(100):
+        runner.lab.arm.write_velocity((0.0, 0.5 * DEG, 0.0, 0.0))
+        runner.cycle._track_stopping(runner.cycle.read(), 0.01)
+        runner.lab.step(0.01)
+    assert runner.cycle.mode == "stopping"
