@@ -124,13 +124,14 @@ function renderBanner(s, mode) {
   setClass(banner, "warn", kind === "warn");
 }
 
-// Stream rate as received, once a second.
-let lastCount = 0, lastAt = performance.now();
+// Stream rate as received: states counted over the last few seconds, shown once a second.
+const rateWindow = [];
 setInterval(() => {
   const now = performance.now();
-  status.setStreamRate(((ui.stream.messages - lastCount) * 1000) / (now - lastAt));
-  lastCount = ui.stream.messages;
-  lastAt = now;
+  rateWindow.push([now, stream.messages]);
+  if (rateWindow.length > 4) rateWindow.shift();
+  const [t0, n0] = rateWindow[0];
+  if (now > t0) status.setStreamRate(((stream.messages - n0) * 1000) / (now - t0));
 }, 1000);
 
 // -- stop controls (always enabled: a stop is worth trying even with the stream down) ---------------

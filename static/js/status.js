@@ -16,9 +16,11 @@ export class StatusPanel {
       $("#st-joints").append(el("tr", {}, el("th", { scope: "row" }, `J${j}`), row.angle, row.counts, row.zeroed));
       return row;
     });
-    this.tips = ["FK (encoders)", "Tracker", "Target"].map((name) => {
+    const tipRows = [["FK", "Forward kinematics of the encoder angles"], ["Tracker", "Laser tracker measurement of the tip SMR"],
+      ["Target", "Cartesian target"]];
+    this.tips = tipRows.map(([name, title]) => {
       const cells = [0, 1, 2].map(() => el("td", { class: "num" }, DASH));
-      $("#st-tip").append(el("tr", {}, el("th", { scope: "row" }, name), ...cells));
+      $("#st-tip").append(el("tr", {}, el("th", { scope: "row", title }, name), ...cells));
       return cells;
     });
     const kv = $("#st-kv");
@@ -33,7 +35,7 @@ export class StatusPanel {
     this.rate = item("Loop rate", "Hz");
     this.overruns = item("Overruns", "ticks");
     // Loop timing as a fixed table: three figures per row, so no cell grows into its label.
-    this.timingCells = ["Period", "Lateness", "Compute per tick"].map((name) => {
+    this.timingCells = ["Period", "Lateness", "Compute"].map((name) => {
       const cells = [0, 1, 2].map(() => el("td", { class: "num" }, DASH));
       $("#st-timing").append(el("tr", {}, el("th", { scope: "row" }, name), ...cells));
       return cells;

@@ -106,7 +106,7 @@ def test_page_shows_live_status(page, console_server):
     for label in ("Condition number of J", "Error to target", "Loop rate", "Overruns"):
         expect(page.locator("#st-kv")).to_contain_text(label)
     timing = page.get_by_role("table", name="Loop timing")
-    for row in ("Period", "Lateness", "Compute per tick"):
+    for row in ("Period", "Lateness", "Compute"):
         expect(timing.get_by_role("row", name=re.compile(f"^{row}"))).to_contain_text(".")
     period_p50 = float(timing.get_by_role("row", name=re.compile("^Period")).locator("td").first.inner_text())
     assert 5.0 < period_p50 < 20.0  # the 100 Hz loop's 10 ms period, as the server measured it

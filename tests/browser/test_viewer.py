@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import re
 
+import httpx
 import pytest
 from playwright.sync_api import expect
 
@@ -31,7 +32,13 @@ def test_viewer_is_embedded_from_the_page_host_and_the_viewer_port(browser, serv
             "href", f"http://127.0.0.1:{server.viewer_port}/")
         # viser's own page loads in the frame and draws into a canvas.
         expect(page.frame_locator("#viewer").locator("canvas").first).to_be_attached(timeout=30_000)
-        page.wait_for_timeout(2000)
+        # Give the picture something to show: zeroed encoders, a target and a traced path.
+        with httpx.Client(base_url=server.url, timeout=5.0) as client:
+            client.post("/api/encoders/zero", json={"joints": [1, 2, 3, 4]})
+            client.put("/api/controller", json={"gain": 0.05})
+            client.post("/api/move", json={"target_in": [12.0, 8.0, 2.46]})
+            expect(page.locator("#st-code")).to_have_text("target_reached", timeout=30_000)
+        page.wait_for_timeout(1500)
         screenshot(page, tmp_path, "console-with-viewer.png")
         # Opened by another name for the same machine, the page looks for the view there too:
         # never a fixed host name, so it works from another machine and from a container.
