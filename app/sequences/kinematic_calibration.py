@@ -176,8 +176,8 @@ class KinematicCalibration(Sequence):
                                                                          "field of motion before: "))
             circles = self._circle_fits(station, params, progress.span(0.45, 0.55, "circle fits: "))
             circle_params = parameters_from_circles(original, {j: average_circles(c) for j, c in circles.items()})
-            q_poses, joints, points = self._identification_data(station, params, original,
-                                                                progress.span(0.55, 0.6, "identification: "))
+            joints, points = self._identification_data(station, params, original,
+                                                       progress.span(0.55, 0.6, "identification: "))
             ident = identify_parameters(circle_params, joints, points)
             after = measure_field_of_motion(station, fom, progress.span(0.6, 0.99, "field of motion after: "),
                                             arm_parameters=ident.params)
@@ -218,7 +218,7 @@ class KinematicCalibration(Sequence):
             joints.append(j)
             points.append(p)
         station.move_joints(seed, timeout_s=120.0)
-        return q_poses, np.asarray(joints), np.asarray(points)
+        return np.asarray(joints), np.asarray(points)
 
 
 def _fom_final_points(data: FieldOfMotionData) -> tuple[np.ndarray, np.ndarray]:

@@ -284,3 +284,12 @@ def test_wingbox_run_all_runs_the_registry_with_one_progress_bar(tmp_path, monke
     assert "100.0%" in out.err
     assert not list((tmp_path / "tracker_noise").glob("*.png"))
     assert math.isfinite(printed["total_s"])
+
+
+@pytest.mark.parametrize("argv", [["run", "--all"], ["run", "baseline", "--all", "--out", "x"],
+                                  ["run", "--all", "--out", "x", "--param", "points=3"]])
+def test_wingbox_run_all_refuses_a_sequence_name_params_or_no_out(argv, capsys):
+    from app.cli import main
+
+    assert main(argv) == 2
+    assert "--all" in capsys.readouterr().err
