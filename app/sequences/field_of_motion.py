@@ -47,7 +47,7 @@ from dataclasses import dataclass
 from typing import Annotated
 
 import numpy as np
-from pydantic import Field
+from pydantic import Field, field_validator
 
 from sim.errors import InvalidInput
 from sim.kinematics import DEG, ArmParameters, joint_origins, tip_position
@@ -129,6 +129,16 @@ class FieldOfMotionParams(SequenceParams):
                     "own. Restored afterwards.")
     initialize_encoders: bool = Field(True, description="Run the tracker-guided encoder initialization (3.2.3) "
                                                         "first; off only if the encoders are already zeroed")
+
+    @field_validator("calibration_vector")
+    @classmethod
+    def _valid_parameters(cls, v):
+        if v is not None:
+            try:
+                ArmParameters().from_calibration_vector(v)
+            except InvalidInput as exc:
+                raise ValueError(f"not valid kinematic parameters: {exc}") from None
+        return v
 
 
 # -- measurement --------------------------------------------------------------------------------

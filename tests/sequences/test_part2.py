@@ -47,6 +47,7 @@ def test_every_part2_sequence_is_registered_with_the_thesis_sizes_as_defaults():
 @pytest.mark.parametrize("name, values, field", [
     ("field_of_motion", {"far_row_in": [[19.0, 5.0]]}, "far_row_in.0"),
     ("field_of_motion", {"calibration_vector": [1.0, 2.0]}, "calibration_vector"),
+    ("field_of_motion", {"calibration_vector": [7.0, 6.0, -3.8, 3.2, 2.46, 0.125, 0, 0, 0, 0]}, "calibration_vector"),
     ("spatial_update", {"intervals_in": [0.5, -1.0]}, "params"),
     ("spatial_update", {"holdings": ["both"]}, "holdings.0"),
     ("spatial_update", {"run_s": 5.0, "window_s": 10.0}, "params"),
