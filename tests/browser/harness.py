@@ -25,8 +25,8 @@ def free_port() -> int:
 
 
 class ConsoleServer:
-    """`uvicorn --factory app.server:create_app` on free loopback ports, configured through the
-    WINGBOX_* variables the service reads; always stopped (terminate, then kill)."""
+    """`python3 -m app.cli serve` (what `wingbox serve` runs) on free loopback ports, in a
+    subprocess; always stopped (terminate, then kill)."""
 
     def __init__(self, data_dir: Path, viewer: bool = True, seed: int = 0):
         self.port = free_port()
@@ -43,12 +43,12 @@ class ConsoleServer:
 
     def start(self, timeout_s: float = 60.0) -> "ConsoleServer":
         self.data_dir.mkdir(parents=True, exist_ok=True)
-        env = {**os.environ, "WINGBOX_HOST": "127.0.0.1", "WINGBOX_PORT": str(self.port),
-               "WINGBOX_VIEWER_PORT": str(self.viewer_port), "WINGBOX_VIEWER": "true" if self.viewer else "false",
-               "WINGBOX_DATA_DIR": str(self.data_dir), "WINGBOX_SEED": str(self.seed),
-               "PYTHONPATH": str(REPO) + os.pathsep + os.environ.get("PYTHONPATH", "")}
-        cmd = [sys.executable, "-m", "uvicorn", "--factory", "app.server:create_app", "--host", "127.0.0.1",
-               "--port", str(self.port), "--log-level", "warning"]
+        env = {k: v for k, v in os.environ.items() if not k.startswith("WINGBOX_")}
+        env["PYTHONPATH"] = str(REPO) + os.pathsep + os.environ.get("PYTHONPATH", "")
+        cmd = [sys.executable, "-m", "app.cli", "serve", "--host", "127.0.0.1", "--port", str(self.port),
+               "--viewer-port", str(self.viewer_port), "--data-dir", str(self.data_dir), "--seed", str(self.seed)]
+        if not self.viewer:
+            cmd.append("--no-viewer")
         self._log = open(self.log_path, "wb")
         self.proc = subprocess.Popen(cmd, cwd=REPO, env=env, stdout=self._log, stderr=subprocess.STDOUT)
         deadline = time.monotonic() + timeout_s
