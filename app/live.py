@@ -235,15 +235,18 @@ class LiveLoop:
 
         fn runs after the lab has been advanced and before the tick's read(), so a command
         takes effect in the same tick; the future is resolved once that tick's snapshot is
-        published, so `snapshot` then shows the command's effect. It must be quick (well under a period): no sleeping, no
-        I/O, no IK searches. Its exception (InvalidInput, CommandRefused, ...) is set on the
-        future and the loop carries on. A future cancelled before its turn is never run, so a
-        caller that gives up waiting (future.cancel()) knows the command was not applied if the
-        cancel succeeds. Works before start() too: the command waits for the first tick.
+        published, so `snapshot` then shows the command's effect. It must be quick (well under
+        a period): no sleeping, no I/O, no IK searches. Its exception (InvalidInput,
+        CommandRefused, ...) is set on the future and the loop carries on. A future cancelled
+        before its turn is never run, so a caller that gives up waiting (future.cancel()) knows
+        the command was not applied if the cancel succeeds. Works before start() too: the
+        command waits for the first tick.
 
-        Example (a tracker measurement of the link-1 nest, then put the SMR back):
+        Example (ten tracker points of the link-1 nest; the snapshot's tool_tracker_in is null
+        until the SMR is back in the tip nest):
             fut = loop.call(lambda c: (c.lab.place_smr("link1"), c.lab.measure(10))[1])
             points = fut.result(timeout=1.0)
+            loop.run(lambda c: c.lab.place_smr("tip"))
         """
         future: Future[T] = Future()
         self._queue.put(_Command(fn, future, self.ticks_started))
@@ -386,15 +389,15 @@ class LiveLoop:
             else:
                 tip, condition, error = tip_position(cycle.controller.params, q), math.nan, None
             grew = self.fk_path.add(t, tip)
-            if t >= self._next_tracker:
+            if self.lab.smr_nest != "tip":  # the SMR was moved: no tip reading, measure once it is back
+                self._tracker_point = self._tracker_t = None
+                self._next_tracker = t
+            elif t >= self._next_tracker:
                 self._next_tracker = t + self.tracker_interval_s
-                if self.lab.smr_nest == "tip":
-                    m = self.lab.measure(1)[0]
-                    self._tracker_point = (float(m[0]), float(m[1]), float(m[2]))
-                    self._tracker_t = t
-                    grew = self.tracker_path.add(t, self._tracker_point) or grew
-                else:
-                    self._tracker_point = self._tracker_t = None
+                m = self.lab.measure(1)[0]
+                self._tracker_point = (float(m[0]), float(m[1]), float(m[2]))
+                self._tracker_t = t
+                grew = self.tracker_path.add(t, self._tracker_point) or grew
             if grew:
                 self._path_version += 1
             self._snapshot = self._make_snapshot(self.ticks_started, t, result, q, tip, condition, error)

@@ -150,12 +150,13 @@ def test_tracker_reading_follows_the_smr(live):
     snap = live.wait_until(lambda s: s.tool_tracker_in is not None, timeout_s=5)
     assert math.dist(snap.tool_tracker_in, live.lab.arm.true_point("tip")) < 0.01
     live.run(lambda c: c.lab.place_smr("link1"))
-    tick = live.snapshot.tick
-    snap = live.wait_until(lambda s: s.tick > tick + 10 and s.tool_tracker_in is None, timeout_s=5)
-    assert snap is not None and snap.smr_nest == "link1"
+    snap = live.snapshot  # the tick that moved the SMR already has no tip reading
+    assert snap.tool_tracker_in is None and snap.smr_nest == "link1"
     points = live.run(lambda c: c.lab.measure(5))  # a sequence's measurement through call()
     assert points.shape == (5, 3)
     assert math.dist(points.mean(axis=0), live.lab.arm.true_point("link1")) < 0.01
+    live.run(lambda c: c.lab.place_smr("tip"))
+    assert live.wait_until(lambda s: s.tool_tracker_in is not None, timeout_s=5).smr_nest == "tip"
 
 
 def test_stop_stops_the_arm_before_the_thread_ends():

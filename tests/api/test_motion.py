@@ -111,12 +111,15 @@ def test_cartesian_jog_moves_the_tip_along_the_axis(client):
     p0 = client.get("/api/state").json()["tool_fk_in"]
     jog = {"mode": "cartesian", "axis": "z", "direction": 1, "speed_in_s": 0.5, "timeout_ms": 500}
     end = time.monotonic() + 0.8
+    seen = []
     while time.monotonic() < end:
         assert client.post("/api/jog", json=jog).status_code == 200
+        state = client.get("/api/state").json()
+        seen.append((state["tick"], state["status"]["code"], [round(v, 4) for v in state["tool_fk_in"]]))
         time.sleep(0.1)
     p1 = wait_state(client, lambda s: s["mode"] != "jogging", timeout_s=3)["tool_fk_in"]
-    assert p1[2] - p0[2] > 0.2
-    assert abs(p1[0] - p0[0]) < 0.05 and abs(p1[1] - p0[1]) < 0.05
+    assert p1[2] - p0[2] > 0.2, seen
+    assert abs(p1[0] - p0[0]) < 0.05 and abs(p1[1] - p0[1]) < 0.05, (p0, p1, seen)
 
 
 def test_estop_latches_and_a_reset_does_not_resume_the_old_goal(client):
