@@ -13,8 +13,8 @@ The initial pose. The thesis does not give its theta_0, only that the error was 
 at about 6 in. The default here is (30, 30, -110, 0) deg: a round-number pose folded the same
 way as the field-of-motion start pose (joint 3 negative), whose tip P_0 = (13.66, 3.41, 2.46) in
 lies 5.87 in from [10, 8, 2.46]; its one-step error there is 1.36 in. (Over the 139 poses of a
-10-degree grid whose tip is 6 +- 0.15 in from that point, the error at ~6 in ranges from 1.0 to
-6.5 in, median 2.4 in: the figure depends strongly on the pose, as the thesis suspected.)
+10-degree grid whose tip is 6 +- 0.15 in from that point, the error at ~6 in ranges from 0.4 to
+7.2 in, median 2.4 in: the figure depends strongly on the pose, as the thesis suspected.)
 
 The error is second order in the distance (the neglected term of the Taylor expansion of the
 forward kinematics), so it falls much faster than the distance: error / distance^2 is
