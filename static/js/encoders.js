@@ -62,7 +62,7 @@ export class EncodersPanel {
     const step = runFields.step(run);
     const pct = Math.round(100 * runFields.progress(run));
     setText(this.msg, `${runFields.status(run)}: ${pct} %`);
-    if (!step) return;
+    if (!step || step === "starting" || step === "done") return; // the status line says those
     const key = step.split(":")[0];
     let node = this.stepNodes.get(key);
     if (!node) {
@@ -77,7 +77,15 @@ export class EncodersPanel {
 
   finish(run) {
     const status = runFields.status(run);
-    for (const n of this.stepNodes.values()) n.className = status === "done" ? "done" : n.className;
+    if (status === "done") {
+      // The last step (zeroing) is too short to be seen by polling every time: state the outcome.
+      if (![...this.stepNodes.keys()].some((k) => k.startsWith("zeroing"))) {
+        const node = el("li", {}, "zeroing every encoder at the initialization pose");
+        this.stepNodes.set("zeroing", node);
+        this.steps.append(node);
+      }
+      for (const n of this.stepNodes.values()) n.className = "done";
+    }
     const err = runFields.error(run);
     setText(this.msg, status === "done" ? "Initialization done: every encoder is zeroed."
       : `Initialization ${status}${err ? `: ${err}` : ""}.`);
