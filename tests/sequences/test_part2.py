@@ -6,6 +6,7 @@ the behaviour each test checks does not depend on them.
 
 import json
 import math
+import os
 
 import numpy as np
 import pytest
@@ -249,7 +250,7 @@ def test_campaign_runs_sequences_in_workers_with_one_progress(tmp_path):
     seen = []
     result = run_campaign(tmp_path, lambda f, s: seen.append((f, s)), seed=0,
                           names=["single_jacobian", "tracker_noise", "encoder_initialization"])
-    assert result.ok and result.workers == 2
+    assert result.ok and result.workers == min(2, os.cpu_count() or 1)
     assert set(result.summaries) == {"single_jacobian", "tracker_noise", "encoder_initialization"}
     assert len(result.summaries["single_jacobian"]["error_in"]) == 100
     assert result.outcomes["encoder_initialization"].arm_time_s > 1.0
