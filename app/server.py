@@ -19,7 +19,7 @@ from fastapi.staticfiles import StaticFiles
 
 from sim.lab import SimulatedLab
 
-from .api import controller_settings, encoders, motion, path, state, stream, system
+from .api import controller_settings, encoders, motion, path, sequences, state, stream, system
 from .api.errors import ERROR_RESPONSES, BodyGuard, error_json, install_error_handlers
 from .api.rendering import StateRenderer
 from .controller import ControllerSettings
@@ -72,7 +72,7 @@ def create_app(settings: ServiceSettings | None = None, lab_factory: LabFactory 
                 app.state.viewer = ArmViewer(loop, host=settings.host, port=settings.viewer_port)
                 app.state.viewer.start()
             async with AsyncExitStack() as stack:
-                for service in services:
+                for service in (sequences.runs_service, *services):
                     await stack.enter_async_context(service(app))
                 yield
         finally:
@@ -90,7 +90,7 @@ def create_app(settings: ServiceSettings | None = None, lab_factory: LabFactory 
     app.state.settings = settings
     install_error_handlers(app)
     app.add_middleware(BodyGuard)
-    for module in (system, state, motion, encoders, controller_settings, path, stream):
+    for module in (system, state, motion, encoders, controller_settings, path, stream, sequences):
         app.include_router(module.router)
     for router in routers:
         app.include_router(router, responses=ERROR_RESPONSES)

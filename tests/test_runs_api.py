@@ -5,14 +5,13 @@ import time
 import pytest
 from fastapi.testclient import TestClient
 
-from app.api.sequences import router, runs_service
 from app.server import create_app
 from app.settings import ServiceSettings
 
 
 @pytest.fixture()
 def client(tmp_path):
-    app = create_app(ServiceSettings(data_dir=tmp_path, viewer=False), routers=[router], services=[runs_service])
+    app = create_app(ServiceSettings(data_dir=tmp_path, viewer=False))
     with TestClient(app) as c:
         yield c
 

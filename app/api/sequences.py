@@ -108,8 +108,9 @@ async def get_result(run_id: RunId, runs: RunsDep) -> Any:
     return await run_in_threadpool(fn)
 
 
-@router.get("/api/runs/{run_id}/data.csv", response_class=PlainTextResponse,
-            responses={200: {"content": {"text/csv": {}}, "description": "The result's series, one column each"}},
+@router.get("/api/runs/{run_id}/data.csv", response_model=None,
+            responses={200: {"content": {"text/csv": {"schema": {"type": "string"}}},
+                             "description": "The result's series, one column each"}},
             summary="A finished run's series as CSV")
 async def get_csv(run_id: RunId, runs: RunsDep) -> Any:
     def fn():
