@@ -34,7 +34,7 @@ def fit_circle(points) -> Circle:
     if P.ndim != 2 or P.shape[1] != 3 or len(P) < 3:
         raise ValueError("fit_circle needs at least 3 points of (x, y, z)")
     centroid = P.mean(axis=0)
-    _, _, vt = np.linalg.svd(P - centroid)
+    _, _, vt = np.linalg.svd(P - centroid, full_matrices=False)
     normal = vt[2] / np.linalg.norm(vt[2])
     u, v = vt[0], vt[1]
     xy = np.column_stack([(P - centroid) @ u, (P - centroid) @ v])

@@ -55,6 +55,7 @@ from sim.kinematics import DEG, ArmParameters, joint_origins, tip_position
 from ..offline import OfflineRunner
 from .base import ChartSpec, Progress, Result, Sequence, SequenceParams
 from .encoder_initialization import initialize_encoders
+from . import offload
 from .station import Station
 
 START_POSE_DEG = (0.0, 40.0, -80.0, 0.0)
@@ -70,15 +71,8 @@ Point3 = Annotated[list[float], Field(min_length=3, max_length=3)]
 
 # -- motion helpers shared with spatial_update and kinematic_calibration ---------------------------
 def start_move_to(station: Station, target_in) -> None:
-    """Command a Cartesian move under inverse-Jacobian control and return at once.
-
-    Station.move_to waits until the tip holds the target; these experiments need the move
-    running while they watch the tracker (3.4.1 cuts each move off by the tracker; a bouncing
-    tip in 3.4.3 never settles). It goes through the station's own command path, so a refused
-    target is a StationError exactly as for move_to.
-    """
-    target = tuple(float(v) for v in target_in)
-    station._command(lambda c: c.move_to(target))
+    """Station.start_move_to, kept under this name for the sequences that import it from here."""
+    station.start_move_to(target_in)
 
 
 def averaged_point(station: Station, n: int, interval_s: float) -> tuple[np.ndarray, np.ndarray]:
@@ -323,10 +317,10 @@ def _merge_on_time(t_a, a, t_b, b):
 
 
 def field_of_motion_result(params: FieldOfMotionParams, data: FieldOfMotionData, settings,
-                           simulate: bool) -> Result:
+                           simulate: bool, station: Station | None = None) -> Result:
     averages = {(row, k): average_trials(data.of(row, k)) for row, targets in data.rows.items()
                 for k in range(len(targets))}
-    sims = simulate_overlay(data, averages, settings) if simulate else {}
+    sims = offload.compute(station, simulate_overlay, data, averages, settings) if simulate else {}
     summary = steady_state_summary(data)
     series: dict[str, object] = {}
     charts: list[ChartSpec] = []
@@ -441,4 +435,4 @@ class FieldOfMotion(Sequence):
         data = measure_field_of_motion(station, params, progress.span(init_share, 0.97), override)
         progress.span(0.97, 1.0)(0.0, "averaging the trials" + (" and simulating the ideal arm"
                                                                if params.simulate else ""))
-        return field_of_motion_result(params, data, station.settings(), params.simulate)
+        return field_of_motion_result(params, data, station.settings(), params.simulate, station)

@@ -48,6 +48,7 @@ from .base import ChartSpec, Progress, Result, Sequence, SequenceParams
 from .encoder_initialization import initialize_encoders
 from .field_of_motion import (FieldOfMotionData, FieldOfMotionParams, averaged_point, measure_field_of_motion,
                               steady_state_summary)
+from . import offload
 from .station import Station
 
 SWEEP_DEG = ((-20.0, 20.0), (-30.0, 30.0), (-30.0, 30.0), (-45.0, 45.0))  # per joint: arc of the circle fit
@@ -178,7 +179,7 @@ class KinematicCalibration(Sequence):
             circle_params = parameters_from_circles(original, {j: average_circles(c) for j, c in circles.items()})
             joints, points = self._identification_data(station, params, original,
                                                        progress.span(0.55, 0.6, "identification: "))
-            ident = identify_parameters(circle_params, joints, points)
+            ident = offload.compute(station, identify_parameters, circle_params, joints, points)
             after = measure_field_of_motion(station, fom, progress.span(0.6, 0.99, "field of motion after: "),
                                             arm_parameters=ident.params)
         finally:

@@ -35,6 +35,7 @@ def state_of_snapshot(s: Snapshot) -> StationState:
 
 class LiveStation(Station):
     poll_interval_s = 0.02
+    live = True
 
     def __init__(self, loop: LiveLoop, command_timeout_s: float = COMMAND_TIMEOUT_S):
         super().__init__()

@@ -131,12 +131,16 @@ class Station(ABC):
     """The arm, its controller and the tracker, as a sequence sees them."""
 
     poll_interval_s = 0.05  # how often waits look at the state
+    live = False  # True when the station drives the console's arm in real time
 
     def __init__(self):
         self.cancel_token = CancelToken()
 
     def bind_cancel(self, token: CancelToken) -> None:
         self.cancel_token = token
+
+    def check_cancelled(self) -> None:
+        self.cancel_token.raise_if_cancelled()
 
     # -- the two primitives each kind of station provides ---------------------------------------
     @abstractmethod
@@ -171,6 +175,15 @@ class Station(ABC):
             return self._do(fn)
         except CommandRefused as exc:
             raise StationError(str(exc)) from exc
+
+    def start_move_to(self, target_in) -> None:
+        """Command a Cartesian move and return at once (move_to waits until the tip holds it).
+
+        For experiments that watch the move while it runs: 3.4.1 cuts each move off by the
+        tracker, and a bouncing tip in 3.4.3 never settles. A refused target is a StationError.
+        """
+        target = tuple(float(v) for v in target_in)
+        self._command(lambda c: c.move_to(target))
 
     def settings(self) -> ControllerSettings:
         return self._do(lambda c: c.controller.settings)
