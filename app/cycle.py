@@ -54,6 +54,7 @@ class ControlCycle:
         cpr = self.arm.config.true.encoder_counts_per_rev
         self._rad_per_count = tuple(2.0 * math.pi / c for c in cpr)
         self.zeroed = [False] * JOINT_COUNT
+        self.kinematics_source = "nominal"  # or the id of the calibration run whose parameters are in force
         self.mode: LoopMode = "idle"
         self.fault_message: str | None = None
         self.jog_deadline: float | None = None
@@ -235,8 +236,10 @@ class ControlCycle:
         ones (refused as InvalidInput naming the field)."""
         self.controller.configure(settings_from(settings, self.controller.settings))
 
-    def set_parameters(self, params: ArmParameters) -> None:
+    def set_parameters(self, params: ArmParameters, source: str = "nominal") -> None:
+        """Kinematic parameters for the controller; `source` says where they came from."""
         self.controller.set_parameters(params)
+        self.kinematics_source = source
 
     @property
     def period_s(self) -> float:

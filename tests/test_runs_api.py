@@ -108,3 +108,37 @@ def test_encoder_initialization_runs_live_and_zeroes_every_encoder(client):
     tip = state["tool_fk_in"]
     r = client.post("/api/move", json={"target_in": [tip[0] - 1.0, tip[1] + 0.5, tip[2]]})
     assert r.status_code in (200, 202), r.text
+
+
+def test_apply_and_revert_identified_kinematic_parameters(client):
+    nominal = client.get("/api/kinematics").json()
+    assert nominal["source"] == "nominal" and nominal["in_force"] == nominal["nominal"]
+    noise = client.post("/api/sequences/tracker_noise/runs", json={"params": {"points": 20}}).json()
+    calib = client.post("/api/sequences/kinematic_calibration/runs", json={"mode": "offline"}).json()
+    wait_final(client, noise["id"])
+    r = client.post("/api/kinematics/apply", json={"run_id": noise["id"]})
+    assert r.status_code == 422 and r.json()["field"] == "run_id" and "tracker_noise" in r.json()["detail"]
+    r = client.post("/api/kinematics/apply", json={"run_id": "doesnotexist"})
+    assert r.status_code == 404
+    done = wait_final(client, calib["id"], timeout_s=240)
+    assert done["status"] == "done", done
+    identified = client.get(f"/api/runs/{calib['id']}/result").json()["summary"]["identified_parameters"]
+    r = client.post("/api/kinematics/apply", json={"run_id": calib["id"]})
+    assert r.status_code == 200, r.text
+    applied = r.json()
+    assert applied["source"] == calib["id"]
+    assert applied["in_force"]["L1_in"] == pytest.approx(identified["calibration_vector"][0])
+    assert applied["in_force"] != applied["nominal"]
+    assert client.get("/api/kinematics").json()["source"] == calib["id"]
+    # Not while the arm moves.
+    assert client.post("/api/jog", json={"mode": "joint", "joint": 1, "direction": 1,
+                                         "speed_deg_s": 2}).status_code in (200, 202)
+    r = client.post("/api/kinematics/revert")
+    assert r.status_code == 409 and "stop" in r.json()["detail"]
+    client.post("/api/stop")
+    end = time.monotonic() + 10
+    while client.get("/api/state").json()["mode"] != "idle" and time.monotonic() < end:
+        time.sleep(0.1)
+    r = client.post("/api/kinematics/revert")
+    assert r.status_code == 200 and r.json()["source"] == "nominal"
+    assert r.json()["in_force"] == r.json()["nominal"]

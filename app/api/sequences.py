@@ -156,3 +156,9 @@ def runs_service(app: FastAPI):
             await run_in_threadpool(manager.shutdown)
             store.close()
     return service()
+
+
+# The kinematic parameters a calibration run identified are applied through this resource too.
+from .kinematics import router as _kinematics_router  # noqa: E402
+
+router.include_router(_kinematics_router)
