@@ -28,6 +28,16 @@ STILL_WINDOW_S = 0.1  # ... over this window, allowing the drives' hold jitter
 HOLD_JITTER_ALLOWANCE_COUNTS = 20
 
 
+# Why the arm is in "fault" (every one a protective stop: zero velocity, drives powered, holding).
+FAULT_KINDS = {
+    "tick_exception": "an exception inside the control tick",
+    "loop_exception": "an exception in the live loop around the tick",
+    "encoder_non_finite": "an encoder reading that was not a finite number",
+    "velocity_non_finite": "a non-finite velocity computed by the controller",
+    "watchdog": "a control tick whose compute took longer than the watchdog limit",
+}
+
+
 class CommandRefused(InvalidInput):
     """A command that is well formed but not allowed now (e-stop latched, encoders not zeroed...)."""
 
@@ -57,6 +67,7 @@ class ControlCycle:
         self.kinematics_source = "nominal"  # or the id of the calibration run whose parameters are in force
         self.mode: LoopMode = "idle"
         self.fault_message: str | None = None
+        self.fault_kind: str | None = None  # what caused the fault: see FAULT_KINDS
         self.jog_deadline: float | None = None
         self.t = 0.0
         self.counts = self.arm.read_encoders()
@@ -89,7 +100,7 @@ class ControlCycle:
             return ZERO4, None, Status(code, self.fault_message or Status.of(code).message)
         if not all(math.isfinite(v) for v in q):
             self.protective_stop(f"Encoder reading was not finite ({q!r}); the sensor or its wiring "
-                                 "is suspect. Check the encoders, then reset.")
+                                 "is suspect. Check the encoders, then reset.", "encoder_non_finite")
             return ZERO4, None, Status(StatusCode.FAULT, self.fault_message)
         if self.mode == "jogging" and self.jog_deadline is not None and t > self.jog_deadline:
             self.stop()
@@ -100,7 +111,7 @@ class ControlCycle:
         v = out.velocity_rad_s
         if not all(math.isfinite(x) for x in v):
             self.protective_stop(f"The controller produced a non-finite velocity ({v!r}); nothing was "
-                                 "sent to the drives. Reset to continue.")
+                                 "sent to the drives. Reset to continue.", "velocity_non_finite")
             return ZERO4, out, Status(StatusCode.FAULT, self.fault_message)
         status = out.status
         if self.mode == "stopping":
@@ -118,7 +129,7 @@ class ControlCycle:
             v, out, status = self.update(t, dt, q)
         except Exception as exc:  # the loop must survive anything the control law does
             self.protective_stop(f"Exception in the control tick: {type(exc).__name__}: {exc}. "
-                                 "The arm was stopped; reset to continue.")
+                                 "The arm was stopped; reset to continue.", "tick_exception")
             v, out, status = ZERO4, None, Status(StatusCode.FAULT, self.fault_message)
         self.write(v)
         if math.isfinite(q[0]):
@@ -204,18 +215,28 @@ class ControlCycle:
         if self.mode != "fault":
             self.mode = "estopped"
             self.fault_message = None
+            self.fault_kind = None
 
-    def protective_stop(self, message: str) -> None:
+    def protective_stop(self, message: str, kind: str = "tick_exception") -> None:
+        """Fault: drop the target and any jog, zero velocity from this tick on, until reset()."""
         self.controller.stop()
         self.jog_deadline = None
         self.mode = "fault"
         self.fault_message = message
+        self.fault_kind = kind
+
+    @staticmethod
+    def watchdog_message(compute_s: float, limit_s: float) -> str:
+        return (f"Watchdog: a control tick took {compute_s * 1e3:.0f} ms, over the {limit_s * 1e3:.0f} ms "
+                "limit, so its velocity command may have been in force too long. The arm was stopped; "
+                "reset to continue.")
 
     def reset(self) -> None:
         """Clear an e-stop or a fault. Nothing resumes: the target and jog were dropped."""
         self.controller.stop()
         self.mode = "idle"
         self.fault_message = None
+        self.fault_kind = None
 
     def zero_encoders(self, joints=(1, 2, 3, 4)) -> None:
         joints = tuple(joints) or (1, 2, 3, 4)

@@ -18,7 +18,9 @@ concurrent.futures.Future resolved with fn(cycle)'s result or exception. Slow va
 (check_reachable's IK search) belongs in the caller's thread, before `call`.
 
 An exception anywhere in a tick is a protective stop: zero velocity, mode "fault", the message
-in the snapshot; the thread keeps running until `stop()`.
+in the snapshot; the thread keeps running until `stop()`. So is a tick whose compute took longer
+than `watchdog_s` (the watchdog): the velocity command written then may have been in force for
+too long, so zero velocity is written as soon as the tick ends.
 """
 
 from __future__ import annotations
@@ -46,6 +48,8 @@ PATH_SPACING_IN = 0.005  # a new path point once the tip has moved this far (0.0
 MAX_STEP_S = 1.0  # a stall longer than this is simulated as this long (the lab cannot catch up)
 STOP_TIMEOUT_S = 2.0  # how long stop() lets the arm decelerate before writing zero velocity
 STOP_MARGIN_S = 0.1  # ticks run at shutdown beyond the drives' own deceleration time
+# Above this machine's scheduling stalls (10-150 ms), which are not faults of the controller.
+DEFAULT_WATCHDOG_S = 0.25
 
 
 @dataclass(frozen=True, slots=True)
@@ -58,6 +62,7 @@ class Snapshot:
     status_code: str
     status_message: str
     fault_message: str | None
+    fault_kind: str | None  # one of cycle.FAULT_KINDS while mode is "fault"
     joints_rad: tuple[float, float, float, float]  # encoder angles; tool_fk_in is their FK
     encoder_counts: tuple[int, int, int, int]
     encoders_zeroed: tuple[bool, bool, bool, bool]
@@ -191,8 +196,12 @@ class LiveLoop:
     """
 
     def __init__(self, cycle: ControlCycle, tracker_interval_s: float = 0.05,
-                 clock: Callable[[], float] = time.monotonic, sleep: Callable[[float], None] = time.sleep):
+                 clock: Callable[[], float] = time.monotonic, sleep: Callable[[float], None] = time.sleep,
+                 watchdog_s: float | None = DEFAULT_WATCHDOG_S):
         self.cycle = cycle
+        self.watchdog_s = watchdog_s  # None: no watchdog
+        self.watchdog_trips = 0
+        self.injected_stall_s = 0.0  # test hook: the next tick stalls this long inside its compute
         self.lab = cycle.lab
         self.tracker_interval_s = tracker_interval_s
         self._clock = clock
@@ -354,6 +363,10 @@ class LiveLoop:
             self._tick(start, last_start, period)
             end = clock()
             cpu_end = thread_time()
+            watchdog = self.watchdog_s
+            if watchdog is not None and end - start > watchdog and self.cycle.mode != "fault":
+                self.watchdog_trips += 1
+                self._fault(self.cycle.watchdog_message(end - start, watchdog), start, watchdog=True)
             i = self._lateness.total % TIMING_CAPACITY
             self._lateness.data[i] = start - deadline
             self._compute.data[i] = end - start
@@ -380,6 +393,9 @@ class LiveLoop:
         try:
             self.lab.step(min(start - last_start, MAX_STEP_S))
             self._drain()
+            if self.injected_stall_s:
+                stall, self.injected_stall_s = self.injected_stall_s, 0.0
+                time.sleep(stall)
             t = start - self._t0
             result = cycle.tick(t, period)
             out = result.output
@@ -435,10 +451,10 @@ class LiveLoop:
                 future.set_exception(exc)
         done.clear()
 
-    def _fault(self, message: str, start: float) -> None:
+    def _fault(self, message: str, start: float, watchdog: bool = False) -> None:
         cycle = self.cycle
         try:
-            cycle.protective_stop(message)
+            cycle.protective_stop(message, "watchdog" if watchdog else "loop_exception")
             cycle.write(ZERO4)
         except Exception:  # noqa: BLE001 -- the drives refusing zero is beyond our reach
             pass
@@ -494,7 +510,7 @@ class LiveLoop:
         deadline = cycle.jog_deadline
         return Snapshot(
             tick=tick, t_s=t, mode=cycle.mode, status_code=status_code, status_message=status_message,
-            fault_message=cycle.fault_message, joints_rad=tuple(q), encoder_counts=tuple(cycle.counts),
+            fault_message=cycle.fault_message, fault_kind=cycle.fault_kind, joints_rad=tuple(q), encoder_counts=tuple(cycle.counts),
             encoders_zeroed=tuple(cycle.zeroed), tool_fk_in=tuple(tip),
             tool_tracker_in=self._tracker_point, tracker_t_s=self._tracker_t, smr_nest=self.lab.smr_nest,
             target_in=ctrl.target_in, joint_target_rad=ctrl.joint_target_rad, error_in=error,

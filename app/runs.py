@@ -307,6 +307,14 @@ class RunManager:
                     active.cancel_event.set()
         return self.store.get(run_id) if active is not None else run
 
+    def live_run_id(self) -> str | None:
+        """The id of the live run driving the arm now, or None (motion commands are refused then)."""
+        with self._lock:
+            for active in self._active.values():
+                if active.mode == "live":
+                    return active.run_id
+        return None
+
     def get(self, run_id: str) -> Run:
         run = self.store.get(run_id)
         if run is None:

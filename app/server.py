@@ -19,12 +19,15 @@ from fastapi.staticfiles import StaticFiles
 
 from sim.lab import SimulatedLab
 
-from .api import controller_settings, encoders, motion, path, sequences, state, stream, system
+from .api import audit, control, controller_settings, encoders, motion, path, sequences, state, stream, system
+from .api.audit import AuditTrail, AuditWriter
 from .api.errors import ERROR_RESPONSES, BodyGuard, error_json, install_error_handlers
 from .api.rendering import StateRenderer
 from .controller import ControllerSettings
 from .cycle import ControlCycle
+from .store import DB_NAME as RUNS_DB_NAME
 from .live import LiveLoop
+from .security import AuditLog, Mastership, OperatorAuth, check_bind_policy
 from .settings import ServiceSettings
 
 LabFactory = Callable[[ServiceSettings], SimulatedLab]
@@ -57,7 +60,10 @@ def create_app(settings: ServiceSettings | None = None, lab_factory: LabFactory 
         settings.data_dir.mkdir(parents=True, exist_ok=True)
         lab = lab_factory(settings)
         cycle = ControlCycle(lab, settings=ControllerSettings(loop_rate_hz=settings.rate_hz))
-        loop = LiveLoop(cycle, tracker_interval_s=settings.tracker_interval_s)
+        loop = LiveLoop(cycle, tracker_interval_s=settings.tracker_interval_s, watchdog_s=settings.watchdog_s)
+        # the audit table lives in the runs' SQLite store in the data directory
+        app.state.audit = AuditLog(settings.data_dir / RUNS_DB_NAME)
+        app.state.audit_writer = AuditWriter(app.state.audit)
         app.state.settings = settings
         app.state.loop = loop
         app.state.renderer = StateRenderer(loop)
@@ -82,15 +88,24 @@ def create_app(settings: ServiceSettings | None = None, lab_factory: LabFactory 
             speeds = ", ".join(f"{abs(w) * 57.29577951308232:.3f}" for w in lab.arm.shaft_velocities_rad_s)
             print(f"wingbox: arm stopped (velocity command zero; joint speeds {speeds} deg/s); "
                   f"control loop ended after {loop.ticks_started} ticks", flush=True)
+            app.state.audit_writer = None
+            app.state.audit.close()
 
     app = FastAPI(title="Wingbox console", version="0.1.0", lifespan=lifespan,
                   description="Operator console of the four-joint confined-space arm under inverse-Jacobian "
                               "control. Lengths in inches, angles in degrees, joints numbered 1-4. Every "
                               "error answer is an ErrorResponse.")
     app.state.settings = settings
+    # refuse to build an app that would let anyone on the network move the arm
+    check_bind_policy(settings.host, settings.auth, settings.allow_remote_no_auth)
+    app.state.auth = OperatorAuth(settings.token, enabled=settings.auth)
+    app.state.mastership = Mastership(timeout_s=settings.control_timeout_s)
+    app.state.audit_writer = None
     install_error_handlers(app)
     app.add_middleware(BodyGuard)
-    for module in (system, state, motion, encoders, controller_settings, path, stream, sequences):
+    app.add_middleware(AuditTrail)  # outermost: it sees the body guard's refusals too
+    for module in (system, state, motion, encoders, controller_settings, path, stream, sequences, control,
+                   audit):
         app.include_router(module.router)
     for router in routers:
         app.include_router(router, responses=ERROR_RESPONSES)

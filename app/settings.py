@@ -34,6 +34,17 @@ class ServiceSettings(BaseModel):
                                                  "control thread gets the GIL from the web threads")
     tracker_interval_s: float = Field(0.05, gt=0.0, le=10.0, allow_inf_nan=False,
                                       description="How often the loop measures the tip SMR with the tracker, s")
+    auth: bool = Field(True, description="Operator auth: motion and settings commands need the bearer token "
+                                         "(off only with --no-auth, on loopback unless --allow-remote-no-auth)")
+    token: str | None = Field(None, min_length=8, max_length=256, pattern=r"^[A-Za-z0-9._~+/=-]+$",
+                              repr=False, description="The operator token (WINGBOX_TOKEN); generated at start when unset")
+    allow_remote_no_auth: bool = Field(False, description="Allow auth off on an address other machines can reach")
+    control_timeout_s: float = Field(30.0, gt=0.0, le=86400.0, allow_inf_nan=False,
+                                     description="Mastership: control is released after its holder sends no "
+                                                 "command for this long, s")
+    watchdog_s: float = Field(0.25, gt=0.0, le=10.0, allow_inf_nan=False,
+                              description="A control tick whose compute takes longer than this is a protective "
+                                          "stop, s (above this machine's scheduling stalls of up to ~150 ms)")
 
     @classmethod
     def from_env(cls, environ: Mapping[str, str] | None = None, **overrides) -> "ServiceSettings":

@@ -2,7 +2,11 @@
 
 Run against a console started with `wingbox serve`:
 
-    python examples/rest_scripting.py --url http://127.0.0.1:8000
+    WINGBOX_TOKEN=<token> python examples/rest_scripting.py --url http://127.0.0.1:8000
+
+The operator token (printed in the console URL at start, `?token=...`, or the WINGBOX_TOKEN the
+server was started with) comes from WINGBOX_TOKEN or --token and is sent as
+`Authorization: Bearer <token>`; a console started with --no-auth needs none.
 
 It zeroes the encoders at the present pose, sets a faster gain, then for each point: commands
 a Cartesian move, waits until the controller reports the target reached (and has held it for
@@ -18,6 +22,7 @@ from __future__ import annotations
 
 import argparse
 import math
+import os
 import sys
 import time
 
@@ -75,9 +80,12 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--speed-limit", type=float, default=20.0, help="joint velocity limit, deg/s")
     parser.add_argument("--samples", type=int, default=5, help="tracker readings averaged per point")
     parser.add_argument("--timeout", type=float, default=30.0, help="seconds allowed per point")
+    parser.add_argument("--token", default=os.environ.get("WINGBOX_TOKEN"),
+                        help="operator token (default: WINGBOX_TOKEN)")
     args = parser.parse_args(argv)
 
-    with httpx.Client(base_url=args.url, timeout=5.0) as api:
+    headers = {"Authorization": f"Bearer {args.token}"} if args.token else {}
+    with httpx.Client(base_url=args.url, timeout=5.0, headers=headers) as api:
         check(api.get("/healthz"))
         check(api.post("/api/encoders/zero", json={"joints": [1, 2, 3, 4]}))
         check(api.put("/api/controller", json={"gain": args.gain,

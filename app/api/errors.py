@@ -50,8 +50,10 @@ def _doc(description: str) -> dict[str, Any]:
 
 # The documented error answers; every router passes these as `responses=`.
 ERROR_RESPONSES: dict[int | str, dict[str, Any]] = {
+    401: _doc("Motion and settings commands need 'Authorization: Bearer <token>' (stop and e-stop do not)"),
     404: _doc("No such resource"),
-    409: _doc("Refused in the present state (e-stop latched, fault, encoders not zeroed, arm moving)"),
+    409: _doc("Refused in the present state (e-stop latched, fault, encoders not zeroed, arm moving), "
+              "another client holds control (named), or a live test run drives the arm"),
     413: _doc("Request body over 1 MB"),
     422: _doc("Invalid input: malformed, wrong type, non-finite, out of range or unreachable; names the field"),
     500: _doc("Internal error (the arm is unaffected: the control loop runs on its own thread)"),

@@ -140,6 +140,8 @@ class StateOut(BaseModel):
     mode: str = Field(description="idle, moving, joint_moving, jogging, stopping, estopped or fault")
     status: StatusOut
     fault_message: str | None
+    fault_kind: str | None = Field(None, description="While in fault, what caused it: tick_exception, "
+                                   "loop_exception, encoder_non_finite, velocity_non_finite or watchdog")
     joints_deg: list[float] = Field(description="Encoder angles of joints 1-4, degrees (full precision); "
                                                 "tool_fk_in is their forward kinematics")
     encoder_counts: list[int] = Field(description="Encoder counts of joints 1-4")
@@ -163,6 +165,7 @@ class CommandOut(BaseModel):
     accepted: bool = True
     mode: str = Field(description="Loop mode right after the command")
     tick: int = Field(description="Tick in which the command took effect")
+    cancelled_run_id: str | None = Field(None, description="Stop and e-stop: the live test run they cancelled")
 
 
 class EstopOut(CommandOut):

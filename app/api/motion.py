@@ -7,7 +7,7 @@ before the command is queued; the control loop only applies it.
 
 from __future__ import annotations
 
-from fastapi import APIRouter
+from fastapi import APIRouter, Request
 from starlette.concurrency import run_in_threadpool
 
 from sim.errors import InvalidInput
@@ -71,22 +71,42 @@ async def jog(body: JogRequest, loop: LoopDep, _motion: MotionDep) -> CommandOut
     return await _apply(loop, jog_command(body, loop.snapshot))
 
 
+def _cancel_live_run(request: Request) -> str | None:
+    """Stop and e-stop also cancel a live test run, so it cannot command the arm again."""
+    runs = getattr(request.app.state, "runs", None)
+    run_id = runs.live_run_id() if runs is not None else None
+    if run_id is not None:
+        try:
+            runs.cancel(run_id)
+        except LookupError:
+            return None
+    return run_id
+
+
 @router.post("/stop", response_model=CommandOut, summary="Controlled stop; drops the target and any jog")
-async def stop(loop: LoopDep) -> CommandOut:
-    return await _apply(loop, ControlCycle.stop)
+async def stop(request: Request, loop: LoopDep) -> CommandOut:
+    """Needs no token and is never refused for mastership: anyone who can see the arm may stop
+    it. Also cancels a live test run in progress."""
+    cancelled = _cancel_live_run(request)
+    out = await _apply(loop, ControlCycle.stop)
+    out.cancelled_run_id = cancelled
+    return out
 
 
 @router.post("/estop", response_model=EstopOut, summary="Emergency stop, latched until POST /api/reset")
-async def estop(loop: LoopDep) -> EstopOut:
+async def estop(request: Request, loop: LoopDep) -> EstopOut:
     """Zero velocity from the first tick after the request; the target and any jog are dropped,
-    so nothing resumes after the reset."""
+    so nothing resumes after the reset. Needs no token, never refused for mastership; cancels a
+    live test run in progress."""
     received = loop.ticks_started
 
     def fn(c: ControlCycle) -> EstopOut:
         c.estop()
         tick = loop.ticks_started
         return EstopOut(mode=c.mode, tick=tick, ticks_after_request=tick - received)
-    return await run_on_loop(loop, fn)
+    out = await run_on_loop(loop, fn)
+    out.cancelled_run_id = _cancel_live_run(request)
+    return out
 
 
 @router.post("/reset", response_model=CommandOut, summary="Clear an e-stop or a fault; nothing resumes")

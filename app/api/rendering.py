@@ -31,7 +31,7 @@ def state_dict(s: Snapshot, timing: TimingStats) -> dict:
     return {
         "tick": s.tick, "t_s": s.t_s, "mode": s.mode,
         "status": {"code": s.status_code, "message": s.status_message},
-        "fault_message": s.fault_message,
+        "fault_message": s.fault_message, "fault_kind": s.fault_kind,
         "joints_deg": _deg(s.joints_rad), "encoder_counts": list(s.encoder_counts),
         "encoders_zeroed": list(s.encoders_zeroed), "tool_fk_in": list(s.tool_fk_in),
         "tool_tracker_in": tracker,

@@ -20,7 +20,7 @@ from ..runs import RunManager, UnknownRun
 from ..sequences.live_station import LiveStation
 from ..sequences.registry import UnknownSequence, describe_all
 from ..store import Run, RunStore
-from .deps import MotionDep
+from .deps import MotionDep, OperatorDep
 from .errors import ERROR_RESPONSES, error_json
 
 router = APIRouter(tags=["sequences"], responses=ERROR_RESPONSES)
@@ -78,7 +78,7 @@ async def list_sequences() -> list[dict]:
 
 @router.post("/api/sequences/{name}/runs", status_code=202, response_model=Run,
              summary="Start a run of a sequence, live or offline")
-async def start_run(name: SequenceName, body: RunRequest, runs: RunsDep, _motion: MotionDep) -> Any:
+async def start_run(name: SequenceName, body: RunRequest, runs: RunsDep, _operator: OperatorDep) -> Any:
     """Answers 202 with the run object at once; follow it with GET /api/runs/{id}. Bad parameters
     get 422 naming the field; a live run while the arm is jogging, faulted, e-stopped or running
     another live run gets 409."""
@@ -126,7 +126,7 @@ async def get_csv(run_id: RunId, runs: RunsDep) -> Any:
 
 
 @router.delete("/api/runs/{run_id}", response_model=Run, summary="Cancel a queued or running run")
-async def cancel_run(run_id: RunId, runs: RunsDep, _motion: MotionDep) -> Any:
+async def cancel_run(run_id: RunId, runs: RunsDep, _operator: OperatorDep) -> Any:
     """A cancelled live run stops the arm (controlled stop). Cancelling a finished run changes nothing."""
     return await run_in_threadpool(_lookup, runs.cancel, run_id)
 

@@ -8,14 +8,21 @@ from fastapi.testclient import TestClient
 from app.server import create_app
 from app.settings import ServiceSettings
 
-from .helpers import start_server, stop_server
+from .helpers import TEST_TOKEN, auth_headers, start_server, stop_server
 
 
 @pytest.fixture
 def client(tmp_path):
-    app = create_app(ServiceSettings(viewer=False, data_dir=tmp_path, seed=3))
-    with TestClient(app) as c:
+    """The operator's client: auth on, with the known test token on every request."""
+    app = create_app(ServiceSettings(viewer=False, data_dir=tmp_path, seed=3, token=TEST_TOKEN))
+    with TestClient(app, headers=auth_headers()) as c:
         yield c
+
+
+@pytest.fixture
+def anon(client):
+    """A client of the same app that sends no token (an observer, or someone without it)."""
+    return TestClient(client.app)
 
 
 @pytest.fixture

@@ -13,6 +13,14 @@ from pathlib import Path
 import httpx
 
 REPO = Path(__file__).resolve().parents[2]
+TEST_TOKEN = "wingbox-test-token-0123456789"
+
+
+def auth_headers(token: str = TEST_TOKEN, client_id: str | None = None) -> dict:
+    headers = {"Authorization": f"Bearer {token}"}
+    if client_id is not None:
+        headers["X-Client-Id"] = client_id
+    return headers
 
 
 def free_port() -> int:
@@ -34,18 +42,23 @@ def wait_state(client, predicate, timeout_s: float = 10.0, poll_s: float = 0.05)
 
 
 class LiveServer:
-    def __init__(self, proc: subprocess.Popen, url: str, viewer_port: int | None):
+    def __init__(self, proc: subprocess.Popen, url: str, viewer_port: int | None, token: str = TEST_TOKEN):
         self.proc = proc
         self.url = url
         self.viewer_port = viewer_port
+        self.token = token
+        self.headers = auth_headers(token)
 
 
-def start_server(tmp_path, viewer: bool = False, extra_env: dict | None = None) -> LiveServer:
+def start_server(tmp_path, viewer: bool = False, extra_env: dict | None = None,
+                 extra_args: list[str] | None = None) -> LiveServer:
+    """`python3 -m app.cli serve` with WINGBOX_TOKEN set to the test token (auth on)."""
     port = free_port()
     viewer_port = free_port() if viewer else None
     args = [sys.executable, "-m", "app.cli", "serve", "--port", str(port), "--data-dir", str(tmp_path / "data")]
     args += ["--viewer-port", str(viewer_port)] if viewer else ["--no-viewer"]
-    env = {**os.environ, **(extra_env or {})}
+    args += extra_args or []
+    env = {**os.environ, "WINGBOX_TOKEN": TEST_TOKEN, **(extra_env or {})}
     proc = subprocess.Popen(args, cwd=REPO, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     url = f"http://127.0.0.1:{port}"
     end = time.monotonic() + 30.0
@@ -54,7 +67,7 @@ def start_server(tmp_path, viewer: bool = False, extra_env: dict | None = None) 
             raise AssertionError(f"wingbox serve exited early:\n{proc.stdout.read()}")
         try:
             if httpx.get(url + "/healthz", timeout=1.0).status_code == 200:
-                return LiveServer(proc, url, viewer_port)
+                return LiveServer(proc, url, viewer_port, env["WINGBOX_TOKEN"])
         except httpx.HTTPError:
             pass
         time.sleep(0.1)

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import asyncio
 import json
+import os
 import subprocess
 import sys
 import time
@@ -51,7 +52,7 @@ def test_the_viewer_serves_its_page_and_accepts_websocket_clients(server):
 
 def test_stream_over_a_real_websocket_and_jog_stop_on_close(server):
     async def scenario():
-        async with websockets.connect(server.url.replace("http", "ws") + "/api/stream?hz=25") as ws:
+        async with websockets.connect(server.url.replace("http", "ws") + f"/api/stream?hz=25&token={server.token}") as ws:
             states = []
             while len(states) < 5:
                 msg = json.loads(await ws.recv())
@@ -77,9 +78,10 @@ def test_stream_over_a_real_websocket_and_jog_stop_on_close(server):
 
 def test_the_rest_scripting_example_runs_against_a_real_server(server):
     httpx.post(server.url + "/api/stop")
+    env = {**os.environ, "WINGBOX_TOKEN": server.token}  # the script reads the token as a lab script would
     run = subprocess.run([sys.executable, "examples/rest_scripting.py", "--url", server.url, "--gain", "0.05",
                           "--speed-limit", "30", "--samples", "3"], cwd=REPO, capture_output=True, text=True,
-                         timeout=120)
+                         timeout=120, env=env)
     assert run.returncode == 0, run.stdout + run.stderr
     rows = [line.split() for line in run.stdout.splitlines()[1:] if line.strip()]
     assert len(rows) == 3
@@ -93,7 +95,7 @@ def test_ctrl_c_stops_the_arm_before_the_loop_ends(tmp_path):
     srv = start_server(tmp_path)
     try:
         r = httpx.post(srv.url + "/api/jog", json={"mode": "joint", "joint": 1, "direction": 1, "speed_deg_s": 8.0,
-                                                   "timeout_ms": 2000})
+                                                   "timeout_ms": 2000}, headers=srv.headers)
         assert r.json()["mode"] == "jogging"
         time.sleep(0.3)
     finally:
