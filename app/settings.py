@@ -54,7 +54,7 @@ class ServiceSettings(BaseModel):
         values: dict[str, object] = {}
         for name in cls.model_fields:
             key = ENV_PREFIX + name.upper()
-            if key in environ:
+            if environ.get(key):  # set and not empty (WINGBOX_TOKEN= means: generate one)
                 values[name] = environ[key]
         if "rate_hz" not in values and ENV_PREFIX + "RATE" in environ:
             values["rate_hz"] = environ[ENV_PREFIX + "RATE"]

@@ -8,11 +8,13 @@ from fastapi.testclient import TestClient
 from app.server import create_app
 from app.settings import ServiceSettings
 
+TOKEN = "runs-api-test-token-0123"  # auth stays on: the operator's client sends the token
+
 
 @pytest.fixture()
 def client(tmp_path):
-    app = create_app(ServiceSettings(data_dir=tmp_path, viewer=False))
-    with TestClient(app) as c:
+    app = create_app(ServiceSettings(data_dir=tmp_path, viewer=False, token=TOKEN))
+    with TestClient(app, headers={"Authorization": f"Bearer {TOKEN}"}) as c:
         yield c
 
 

@@ -42,6 +42,8 @@ AUDITED: tuple[tuple[str, re.Pattern, str], ...] = tuple((m, re.compile(p), a) f
     ("POST", r"/api/encoders/zero", "encoders.zero"),
     ("POST", r"/api/encoders/initialize", "encoders.initialize"),
     ("PUT", r"/api/controller", "controller.set"),
+    ("POST", r"/api/kinematics/apply", "kinematics.apply"),
+    ("POST", r"/api/kinematics/revert", "kinematics.revert"),
     ("POST", r"/api/control", "control.take"),
     ("POST", r"/api/control/release", "control.release"),
     ("POST", r"/api/control/takeover", "control.takeover"),

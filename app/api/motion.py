@@ -71,13 +71,17 @@ async def jog(body: JogRequest, loop: LoopDep, _motion: MotionDep) -> CommandOut
     return await _apply(loop, jog_command(body, loop.snapshot))
 
 
-def _cancel_live_run(request: Request) -> str | None:
-    """Stop and e-stop also cancel a live test run, so it cannot command the arm again."""
+def _live_run(request: Request) -> str | None:
     runs = getattr(request.app.state, "runs", None)
-    run_id = runs.live_run_id() if runs is not None else None
+    return runs.live_run_id() if runs is not None else None
+
+
+def _cancel_live_run(request: Request, run_id: str | None) -> str | None:
+    """Stop and e-stop also cancel the live test run that was in progress when they arrived, so it
+    cannot command the arm again (cancelling a run that ended meanwhile changes nothing)."""
     if run_id is not None:
         try:
-            runs.cancel(run_id)
+            request.app.state.runs.cancel(run_id)
         except LookupError:
             return None
     return run_id
@@ -87,7 +91,7 @@ def _cancel_live_run(request: Request) -> str | None:
 async def stop(request: Request, loop: LoopDep) -> CommandOut:
     """Needs no token and is never refused for mastership: anyone who can see the arm may stop
     it. Also cancels a live test run in progress."""
-    cancelled = _cancel_live_run(request)
+    cancelled = _cancel_live_run(request, _live_run(request))
     out = await _apply(loop, ControlCycle.stop)
     out.cancelled_run_id = cancelled
     return out
@@ -99,13 +103,14 @@ async def estop(request: Request, loop: LoopDep) -> EstopOut:
     so nothing resumes after the reset. Needs no token, never refused for mastership; cancels a
     live test run in progress."""
     received = loop.ticks_started
+    run_id = _live_run(request)
 
     def fn(c: ControlCycle) -> EstopOut:
         c.estop()
         tick = loop.ticks_started
         return EstopOut(mode=c.mode, tick=tick, ticks_after_request=tick - received)
     out = await run_on_loop(loop, fn)
-    out.cancelled_run_id = _cancel_live_run(request)
+    out.cancelled_run_id = _cancel_live_run(request, run_id)
     return out
 
 
