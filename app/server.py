@@ -42,6 +42,26 @@ def static_dir() -> Path:
     return Path(__file__).resolve().parent.parent / "static"
 
 
+def simplify_tuples(node) -> None:
+    """Fixed-length vectors of one type (joints_deg, limits...) as `items` + min/maxItems.
+
+    Pydantic writes a tuple[float, float, float, float] as `prefixItems`; the same thing as
+    `items` with minItems = maxItems = 4 reads more simply and more tools understand it
+    (schemathesis's response checks among them). In place, the whole document.
+    """
+    if isinstance(node, dict):
+        prefix = node.get("prefixItems")
+        if isinstance(prefix, list) and prefix and "items" not in node and all(p == prefix[0] for p in prefix):
+            del node["prefixItems"]
+            node["items"] = prefix[0]
+            node["minItems"] = node["maxItems"] = len(prefix)
+        for value in node.values():
+            simplify_tuples(value)
+    elif isinstance(node, list):
+        for value in node:
+            simplify_tuples(value)
+
+
 def default_lab(settings: ServiceSettings) -> SimulatedLab:
     return SimulatedLab(seed=settings.seed)
 
@@ -118,4 +138,13 @@ def create_app(settings: ServiceSettings | None = None, lab_factory: LabFactory 
         return FileResponse(index)
 
     app.mount("/static", StaticFiles(directory=static, check_dir=False), name="static")
+
+    build_openapi = app.openapi
+
+    def openapi() -> dict:
+        if app.openapi_schema is None:
+            simplify_tuples(build_openapi())  # FastAPI caches the document it built in app.openapi_schema
+        return app.openapi_schema
+
+    app.openapi = openapi
     return app

@@ -134,6 +134,9 @@ async def _invalid_input(_request: Request, exc: InvalidInput) -> JSONResponse:
 
 
 async def _http_exception(_request: Request, exc: StarletteHTTPException) -> JSONResponse:
+    if exc.status_code == 400:  # FastAPI's "error parsing the body": bytes that are not JSON text
+        return error_json(422, "body: could not be parsed as JSON (is it UTF-8 text?)", "body",
+                          [ErrorItem(field="body", message="could not be parsed as JSON", type="json_invalid")])
     detail = exc.detail if isinstance(exc.detail, str) else "error"
     return error_json(exc.status_code, detail, None, headers=getattr(exc, "headers", None))
 
