@@ -9,7 +9,7 @@ import time
 import httpx
 import pytest
 
-from .harness import CHROMIUM, ConsoleServer, launch_chromium
+from .harness import CHROMIUM, TEST_CLIENT_ID, ConsoleServer, launch_chromium
 
 
 def _require_browser() -> None:
@@ -54,17 +54,15 @@ def browser():
             b.close()
 
 
-def settle_arm(url: str, timeout_s: float = 10.0) -> None:
-    """Bring the arm to a still, unlatched, idle state before a test.
-
-    E-stop then reset rather than a plain stop: reset leaves the loop idle at once, while a
-    controlled stop can stay in "stopping" while the drives' hold jitter (a few counts) keeps
-    the loop from calling the arm still.
-    """
-    with httpx.Client(base_url=url, timeout=5.0) as client:
-        if client.get("/api/state").json()["mode"] != "idle":
-            client.post("/api/estop")
-            client.post("/api/reset")
+def settle_arm(server: ConsoleServer, timeout_s: float = 10.0) -> None:
+    """Bring the arm to a still, unlatched, idle state before a test (reset clears a latch at
+    once; a stop lets the drives settle)."""
+    with server.client() as client:
+        mode = client.get("/api/state").json()["mode"]
+        if mode in ("estopped", "fault"):
+            client.post("/api/reset").raise_for_status()
+        elif mode != "idle":
+            client.post("/api/stop").raise_for_status()
         deadline = time.monotonic() + timeout_s
         while (mode := client.get("/api/state").json()["mode"]) != "idle":
             if time.monotonic() > deadline:
@@ -72,10 +70,18 @@ def settle_arm(url: str, timeout_s: float = 10.0) -> None:
             time.sleep(0.05)
 
 
+def new_test_context(browser):
+    """A browser context whose pages all use the tests' client id (sessionStorage is per context,
+    so each test would otherwise be a new client, refused control while the last one holds it)."""
+    context = browser.new_context(viewport={"width": 1600, "height": 1200})
+    context.add_init_script(f"sessionStorage.setItem('wingbox.clientId', '{TEST_CLIENT_ID}')")
+    return context
+
+
 @pytest.fixture
 def page(browser, console_server):
-    settle_arm(console_server.url)
-    context = browser.new_context(viewport={"width": 1600, "height": 1200})
+    settle_arm(console_server)
+    context = new_test_context(browser)
     pg = context.new_page()
     errors: list[str] = []
     pg.on("pageerror", lambda e: errors.append(str(e)))

@@ -4,6 +4,7 @@ Debian's Chromium under Playwright (never Playwright's own browser download)."""
 from __future__ import annotations
 
 import os
+import secrets
 import socket
 import subprocess
 import sys
@@ -13,6 +14,7 @@ from pathlib import Path
 import httpx
 
 REPO = Path(__file__).resolve().parents[2]
+TEST_CLIENT_ID = "browser-tests"  # one client for every test page and REST call: no mastership clashes
 CHROMIUM = Path("/usr/bin/chromium")
 CHROMIUM_ARGS = ["--no-sandbox", "--disable-gpu", "--disable-background-networking",
                  "--disable-component-update", "--disable-sync", "--no-first-run"]
@@ -34,6 +36,7 @@ class ConsoleServer:
         self.data_dir = data_dir
         self.viewer = viewer
         self.seed = seed
+        self.token = secrets.token_urlsafe(18)  # the operator token (WINGBOX_TOKEN)
         self.proc: subprocess.Popen | None = None
         self.log_path = data_dir / "server.log"
 
@@ -41,10 +44,21 @@ class ConsoleServer:
     def url(self) -> str:
         return f"http://127.0.0.1:{self.port}"
 
+    @property
+    def console_url(self) -> str:
+        """The console as `wingbox serve` prints it: with the operator token."""
+        return f"{self.url}/?token={self.token}"
+
+    def client(self, client_id: str = TEST_CLIENT_ID) -> httpx.Client:
+        """REST client with the operator token and a client id, as the page sends them."""
+        return httpx.Client(base_url=self.url, timeout=5.0,
+                            headers={"Authorization": f"Bearer {self.token}", "X-Client-Id": client_id})
+
     def start(self, timeout_s: float = 60.0) -> "ConsoleServer":
         self.data_dir.mkdir(parents=True, exist_ok=True)
         env = {k: v for k, v in os.environ.items() if not k.startswith("WINGBOX_")}
         env["PYTHONPATH"] = str(REPO) + os.pathsep + os.environ.get("PYTHONPATH", "")
+        env["WINGBOX_TOKEN"] = self.token
         cmd = [sys.executable, "-m", "app.cli", "serve", "--host", "127.0.0.1", "--port", str(self.port),
                "--viewer-port", str(self.viewer_port), "--data-dir", str(self.data_dir), "--seed", str(self.seed)]
         if not self.viewer:

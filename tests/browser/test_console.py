@@ -14,12 +14,15 @@ import httpx
 import pytest
 from playwright.sync_api import Page, expect
 
+from .conftest import new_test_context
+
 LIVE_TIMEOUT_MS = 15_000
 
 
 # -- helpers -----------------------------------------------------------------------------------------
-def open_console(page: Page, url: str) -> None:
-    page.goto(url + "/")
+def open_console(page: Page, server) -> None:
+    """Open the console the way `wingbox serve` prints its address: with the operator token."""
+    page.goto(server.console_url)
     expect(page.locator("#conn")).to_have_text(re.compile("Live"), timeout=LIVE_TIMEOUT_MS)
     expect(page.locator("#st-joints tr").first.locator("td").first).not_to_have_text("—")
 
@@ -97,7 +100,7 @@ def screenshot(page: Page, tmp_path, name: str) -> None:
 
 # -- tests ----------------------------------------------------------------------------------------------
 def test_page_shows_live_status(page, console_server):
-    open_console(page, console_server.url)
+    open_console(page, console_server)
     tick = lambda: int(page.locator("#st-kv .kv-item").nth(2).locator("dd").inner_text())  # noqa: E731
     first = tick()
     wait_until(lambda: tick() > first, what="the tick counter to advance on the page")
@@ -115,7 +118,7 @@ def test_page_shows_live_status(page, console_server):
 
 
 def test_every_control_has_an_accessible_name_and_the_page_has_landmarks(page, console_server):
-    open_console(page, console_server.url)
+    open_console(page, console_server)
     expect(page.get_by_role("banner")).to_be_visible()
     expect(page.get_by_role("main")).to_be_visible()
     for region in ("3D view", "Live status", "Jog (hold to run)", "Move", "Encoders", "Controller settings", "Tests"):
@@ -143,7 +146,7 @@ def test_every_control_has_an_accessible_name_and_the_page_has_landmarks(page, c
 
 
 def test_holding_a_joint_jog_button_moves_the_joint_and_release_stops_it(page, console_server, tmp_path):
-    open_console(page, console_server.url)
+    open_console(page, console_server)
     start = wait_still(page, 1)
     button = page.get_by_role("button", name="Jog J1 +")
     button.hover()
@@ -167,7 +170,7 @@ def test_holding_a_joint_jog_button_moves_the_joint_and_release_stops_it(page, c
 
 
 def test_jog_stops_on_pointer_leave_pointer_cancel_window_blur_and_hidden_tab(page, console_server):
-    open_console(page, console_server.url)
+    open_console(page, console_server)
     button = page.get_by_role("button", name="Jog J2 +")
     for leave in ("pointer leaves", "pointer cancel", "window blur", "tab hidden"):
         before = wait_still(page, 2)
@@ -193,7 +196,7 @@ def test_jog_stops_on_pointer_leave_pointer_cancel_window_blur_and_hidden_tab(pa
 
 
 def test_keyboard_jog_runs_while_the_key_is_held_and_not_while_typing(page, console_server):
-    open_console(page, console_server.url)
+    open_console(page, console_server)
     before = wait_still(page, 3)
     page.locator("body").click(position={"x": 5, "y": 700})
     page.keyboard.down("e")  # J3 +
@@ -213,7 +216,7 @@ def test_keyboard_jog_runs_while_the_key_is_held_and_not_while_typing(page, cons
 
 
 def test_estop_latches_from_button_and_keys_and_reset_clears_it(page, console_server, tmp_path):
-    open_console(page, console_server.url)
+    open_console(page, console_server)
     reset = page.get_by_role("button", name="Reset", exact=True)
     expect(reset).to_be_hidden()
     page.get_by_role("button", name="E-STOP").click()
@@ -248,7 +251,7 @@ def test_estop_latches_from_button_and_keys_and_reset_clears_it(page, console_se
 
 
 def test_zero_encoders_then_move_to_a_point_and_see_it_arrive(page, console_server, tmp_path):
-    open_console(page, console_server.url)
+    open_console(page, console_server)
     page.get_by_role("button", name="Zero J2").click()
     expect(page.locator("#st-joints tr").nth(1).locator("td.flag")).to_have_text("yes")
     zero_all_from_page(page)
@@ -319,7 +322,8 @@ def test_zero_encoders_then_move_to_a_point_and_see_it_arrive(page, console_serv
     page.get_by_role("button", name="Clear path").click()
     expect(page.locator("#path-msg")).to_have_text("Traced path cleared.")
     # Put the settings back for the other tests.
-    httpx.put(console_server.url + "/api/controller", json={"gain": 0.01})
+    with console_server.client() as client:
+        client.put("/api/controller", json={"gain": 0.01}).raise_for_status()
 
 
 def test_lost_stream_turns_the_indicator_red_disables_motion_stops_the_jog_and_reconnects(page, console_server):
@@ -334,7 +338,7 @@ def test_lost_stream_turns_the_indicator_red_disables_motion_stops_the_jog_and_r
         sockets.append(ws)
 
     page.route_web_socket(re.compile(r".*/api/stream.*"), route)
-    open_console(page, console_server.url)
+    open_console(page, console_server)
     before = wait_still(page, 1)
     page.get_by_role("button", name="Jog J1 +").hover()
     page.mouse.down()
@@ -365,7 +369,7 @@ def test_lost_stream_turns_the_indicator_red_disables_motion_stops_the_jog_and_r
 
 
 def test_status_panel_reuses_its_nodes_while_streaming(page, console_server):
-    open_console(page, console_server.url)
+    open_console(page, console_server)
     count = "document.getElementsByTagName('*').length"
     n0 = page.evaluate(count)
     frames0 = page.evaluate("window.wingbox.frames")
@@ -380,10 +384,10 @@ def test_before_zeroing_a_cartesian_jog_is_refused_with_the_servers_reason(brows
     from .harness import ConsoleServer
 
     with ConsoleServer(tmp_path / "data", viewer=False) as server:
-        context = browser.new_context(viewport={"width": 1600, "height": 1200})
+        context = new_test_context(browser)
         try:
             page = context.new_page()
-            open_console(page, server.url)
+            open_console(page, server)
             expect(page.locator("#st-joints td.flag")).to_have_text(["no"] * 4)
             button = page.get_by_role("button", name="Jog +Y")
             button.hover()
@@ -397,3 +401,39 @@ def test_before_zeroing_a_cartesian_jog_is_refused_with_the_servers_reason(brows
             expect(page.locator("#move-form .form-error")).to_contain_text("zeroed")
         finally:
             context.close()
+
+
+def test_every_request_carries_the_token_and_the_tabs_client_id(browser, console_server):
+    context = browser.new_context()  # no fixed client id here: the page makes its own
+    try:
+        page = context.new_page()
+        seen = []
+        page.on("request", lambda r: seen.append((r.url, r.headers)) if "/api/" in r.url else None)
+        sockets = []
+        page.on("websocket", lambda ws: sockets.append(ws.url))
+        open_console(page, console_server)
+        assert "token" not in page.url  # taken out of the address bar, kept for the tab
+        page.get_by_role("button", name="Clear path").click()
+        expect(page.locator("#path-msg")).to_have_text("Traced path cleared.")
+        assert seen, "the page made no API requests"
+        ids = {h.get("x-client-id") for _, h in seen}
+        assert len(ids) == 1 and None not in ids
+        assert all(h.get("authorization") == f"Bearer {console_server.token}" for _, h in seen)
+        assert any(f"token={console_server.token}" in u and f"client_id={ids.pop()}" in u for u in sockets)
+        # A reload keeps the token (sessionStorage); another tab is another client.
+        page.reload()
+        expect(page.locator("#conn-text")).to_have_text("Live", timeout=LIVE_TIMEOUT_MS)
+        first_id = page.evaluate("sessionStorage.getItem('wingbox.clientId')")
+        other = context.new_page()
+        other.goto(console_server.console_url)
+        expect(other.locator("#conn-text")).to_have_text("Live", timeout=LIVE_TIMEOUT_MS)
+        assert other.evaluate("sessionStorage.getItem('wingbox.clientId')") != first_id
+    finally:
+        context.close()
+
+
+def test_without_the_token_a_command_shows_the_servers_401_message(page, console_server):
+    page.goto(console_server.url + "/")  # no ?token=
+    expect(page.locator("#conn-text")).to_have_text("Live", timeout=LIVE_TIMEOUT_MS)
+    page.get_by_role("button", name="Zero all").click()
+    expect(page.locator("#enc-msg")).to_contain_text("operator token")
