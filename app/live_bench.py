@@ -73,9 +73,12 @@ class _Server:
     """A `wingbox serve` subprocess on free ports, stopped with Ctrl-C (SIGINT)."""
 
     def __init__(self, rate_hz: float, switch_interval_s: float, data_dir: str):
+        import secrets
+
         self.port = _free_port()
         self.viewer_port = _free_port()
-        env = {**os.environ, "WINGBOX_SWITCH_INTERVAL_S": str(switch_interval_s)}
+        self.token = secrets.token_urlsafe(24)  # auth stays on, as served; our client sends it
+        env = {**os.environ, "WINGBOX_SWITCH_INTERVAL_S": str(switch_interval_s), "WINGBOX_TOKEN": self.token}
         self.proc = subprocess.Popen(
             [sys.executable, "-m", "app.cli", "serve", "--port", str(self.port), "--viewer-port",
              str(self.viewer_port), "--rate", str(rate_hz), "--data-dir", data_dir],
@@ -107,9 +110,10 @@ class _Server:
 
 # -- a minimal keep-alive HTTP/1.1 client: the load should cost this process little ------------
 class _Http:
-    def __init__(self, port: int):
+    def __init__(self, port: int, headers: dict[str, str] | None = None):
         self.port = port
         self.reader = self.writer = None
+        self.extra = "".join(f"{k}: {v}\r\n" for k, v in (headers or {}).items())
 
     async def request(self, method: str, path: str, body: bytes = b"") -> tuple[int, bytes]:
         if self.writer is not None:
@@ -122,7 +126,7 @@ class _Http:
 
     async def _exchange(self, method: str, path: str, body: bytes) -> tuple[int, bytes]:
         head = (f"{method} {path} HTTP/1.1\r\nHost: 127.0.0.1\r\nContent-Length: {len(body)}\r\n"
-                + ("Content-Type: application/json\r\n" if body else "") + "\r\n")
+                + ("Content-Type: application/json\r\n" if body else "") + self.extra + "\r\n")
         self.writer.write(head.encode() + body)
         await self.writer.drain()
         header = await self.reader.readuntil(b"\r\n\r\n")
@@ -219,7 +223,7 @@ async def _phase(rate_hz: float, switch_interval_s: float, load: bool, duration_
     server = _Server(rate_hz, switch_interval_s, data_dir)
     try:
         await server.wait_ready()
-        control = _Http(server.port)
+        control = _Http(server.port, {"Authorization": f"Bearer {server.token}"})
         await asyncio.sleep(1.0)  # let startup (imports, viser's first frames) settle
         polls, frames, viser_msgs = [0], [0], [0]
         until = time.monotonic() + duration_s + 1.0
