@@ -3,8 +3,14 @@
 Per joint, on the output shaft (inertia normalised to 1, so torques are in rad/s^2):
 
     theta' = omega
-    omega' = Kp (r - omega) + Ki z + sigma w      (PI torque plus a disturbance torque w)
+    omega' = Kp (b r - omega) + Ki z + sigma w    (PI torque plus a disturbance torque w)
     z'     = r - omega                            (the PI integrator: the drive's position hold)
+
+b is the setpoint weight of the proportional term. At b = 0 (an I-P loop, the default) and
+critical damping the reference-to-velocity response Ki / (s^2 + Kp s + Ki) has no zero and a
+non-negative impulse response: the shaft never overshoots a commanded velocity or
+acceleration, so a jog at the velocity limit stays at the limit. Disturbance rejection and the
+position hold do not depend on b.
 
 The reference r is the commanded velocity after the drive's acceleration limit; within one
 block of substeps (one `step(dt)` call, up to 64 substeps) it ramps linearly from its value to
@@ -31,7 +37,8 @@ class DriveTuning:
     """PI velocity loop of one drive, as closed-loop natural frequency and damping."""
 
     bandwidth_hz: float = 20.0
-    damping: float = 0.8
+    damping: float = 1.0
+    setpoint_weight: float = 0.0  # b: 1 is a textbook PI (overshoots by ~15 % at damping 0.8)
 
     @property
     def gains(self) -> tuple[float, float]:
@@ -43,27 +50,30 @@ class DriveTuning:
         """Worst-case ratio of shaft acceleration to reference acceleration.
 
         The shaft's acceleration is the reference's acceleration through the closed loop
-        T(s) = (Kp s + Ki) / (s^2 + Kp s + Ki); for any bounded reference acceleration it stays
-        within the L1 norm of T's impulse response times that bound (1.37 at damping 0.8: a
-        single ramp start overshoots by ~18 %, alternating ones by more). The drive limits its
+        T(s) = (b Kp s + Ki) / (s^2 + Kp s + Ki); for any bounded reference acceleration it stays
+        within the L1 norm of T's impulse response times that bound (1.0 for the default I-P loop
+        at critical damping; 1.37 for a textbook PI at damping 0.8). The drive limits its
         reference to the acceleration limit divided by this, so the shaft keeps to the limit.
         """
-        return _impulse_l1_norm(self.damping)
+        return _impulse_l1_norm(self.damping, self.setpoint_weight)
 
 
 @functools.lru_cache(maxsize=16)
-def _impulse_l1_norm(damping: float) -> float:
-    """L1 norm of the impulse response of (2 z s + 1) / (s^2 + 2 z s + 1) (it does not depend on wn)."""
-    z = damping
-    t = np.linspace(0.0, 40.0 / z, 400_001)
-    if z < 1.0:
-        wd = math.sqrt(1.0 - z * z)
-        h = np.exp(-z * t) * (2.0 * z * np.cos(wd * t) + (1.0 - 2.0 * z * z) / wd * np.sin(wd * t))
-    else:  # no overshoot without oscillation worth modelling here: bound by direct integration
-        a = np.array([[0.0, 1.0], [-1.0, -2.0 * z]])
-        h = np.array([np.array([1.0, 2.0 * z]) @ expm(a * ti) @ np.array([0.0, 1.0]) for ti in t[::1000]])
-        t = t[::1000]
-    return float(np.sum(0.5 * (np.abs(h[1:]) + np.abs(h[:-1])) * np.diff(t)))
+def _impulse_l1_norm(damping: float, setpoint_weight: float) -> float:
+    """L1 norm of the impulse response of (2 z b s + 1) / (s^2 + 2 z s + 1) (independent of wn)."""
+    z, b = damping, setpoint_weight
+    a = np.array([[0.0, 1.0], [-1.0, -2.0 * z]])
+    c = np.array([1.0, 2.0 * z * b])
+    dt = 0.01
+    step = expm(a * dt)
+    x = np.array([0.0, 1.0])
+    h = []
+    for _ in range(int(60.0 / min(z, 1.0) / dt)):
+        h.append(c @ x)
+        x = step @ x
+    h = np.abs(np.array(h))
+    # |integral of h| = T(0) = 1 bounds the norm from below; the sum only approximates it.
+    return max(1.0, float(np.sum(0.5 * (h[1:] + h[:-1])) * dt))
 
 
 def disturbance_sigma(tuning: DriveTuning, hold_std_rad: float, substep_s: float) -> float:
@@ -81,7 +91,7 @@ def _substep_matrices(tuning: DriveTuning, sigma: float, h: float) -> np.ndarray
     kp, ki = tuning.gains
     A = np.zeros((6, 6))
     A[0, 1] = 1.0
-    A[1, 1], A[1, 2], A[1, 3], A[1, 5] = -kp, ki, kp, sigma
+    A[1, 1], A[1, 2], A[1, 3], A[1, 5] = -kp, ki, kp * tuning.setpoint_weight, sigma
     A[2, 1], A[2, 3] = -1.0, 1.0
     A[3, 4] = 1.0
     return expm(A * h)[:3, :]  # (3, 6): next state from [s, r, rdot, w]

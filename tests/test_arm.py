@@ -45,8 +45,8 @@ def test_drive_respects_the_acceleration_limit():
     arm.write_velocity((NOMINAL.velocity_limit_rad_s[0], 0.0, 0.0, 0.0))
     _, _, om = run(arm, 1.5, dt=0.001)
     accel = np.diff(om[:, 0]) / 0.001
-    # The PI loop overshoots its reference's acceleration (by ~18 % for one ramp start); the
-    # drive ramps its reference slower by the loop's worst-case gain, so the shaft keeps to it.
+    # A textbook PI loop would overshoot its reference's acceleration (by ~18 % for one ramp
+    # start); the drive ramps its reference by the loop's worst-case gain, so the shaft keeps to it.
     assert np.max(np.abs(accel)) <= amax * (1 + 1e-6)
     assert np.max(np.abs(accel)) >= amax * 0.8  # and it does accelerate nearly as hard as allowed
     # Braking from full speed is limited the same way.
@@ -80,6 +80,20 @@ def test_drive_holds_position_with_about_the_configured_jitter():
     expected = np.sqrt(np.square(jitter) + 1 / 12)
     assert np.all(np.abs(std / expected - 1) < 0.25), (std, expected)
     assert np.all(np.abs(counts.mean(axis=0)) < 0.5 * np.array(jitter) + 0.5)  # held, not drifting
+
+
+def test_textbook_pi_loop_would_overshoot_and_its_ramp_is_slowed_to_compensate():
+    assert DriveTuning(20.0, 0.8, setpoint_weight=1.0).acceleration_gain_bound == pytest.approx(1.365, abs=0.01)
+    assert DriveTuning().acceleration_gain_bound == pytest.approx(1.0, abs=1e-6)
+
+
+def test_drive_never_overshoots_a_commanded_velocity():
+    arm = ideal_arm()
+    v = 0.3 * NOMINAL.velocity_limit_rad_s[1]
+    arm.write_velocity((0.0, v, 0.0, 0.0))
+    _, _, om = run(arm, 1.0, dt=0.001)
+    assert np.max(om[:, 1]) <= v * (1 + 1e-9)
+    assert om[-1, 1] == pytest.approx(v, rel=1e-6)
 
 
 def test_disturbance_sigma_gives_the_stationary_std():

@@ -152,9 +152,6 @@ def test_joint_limits_are_never_crossed_and_speeds_stay_under_their_limit():
           f"{commanded:.3f} (limit {LIMIT_DEG_S:g})")
 
 
-@pytest.mark.xfail(strict=True, reason="known gap, in app/controller.py (not this test's code): the drives' PI "
-                   "velocity loop overshoots by ~1.5-1.8% at the end of the controller's linear 40 deg/s^2 ramp to "
-                   "the limit; the command itself never exceeds the limit. Needs a ramp that tapers near the limit.")
 def test_true_joint_speed_never_exceeds_its_limit_by_more_than_1_percent(live):
     loop, rec = live
     jog(loop, 1, +1, LIMIT_DEG_S, timeout_s=0.6)
