@@ -132,3 +132,18 @@ def test_audit_log_records_and_survives_reopen(tmp_path):
     assert rows[1]["detail"] == {"target_in": [10, 5, 2]}
     assert [r["id"] for r in log.entries(before_id=b)] == [a]
     log.close()
+
+
+def test_service_settings_carry_auth_token_and_timeouts_from_the_environment():
+    from app.settings import ServiceSettings
+
+    s = ServiceSettings.from_env({"WINGBOX_TOKEN": "a-chosen-token-123", "WINGBOX_CONTROL_TIMEOUT_S": "5",
+                                  "WINGBOX_WATCHDOG_S": "0.5", "WINGBOX_AUTH": "true"})
+    assert s.token == "a-chosen-token-123" and s.control_timeout_s == 5.0 and s.watchdog_s == 0.5 and s.auth
+    assert "a-chosen-token-123" not in repr(s)  # never in a log line by accident
+    assert ServiceSettings.from_env({"WINGBOX_TOKEN": ""}).token is None  # empty: generate one
+    assert ServiceSettings.from_env({}, auth=False).auth is False
+    for bad in ({"WINGBOX_TOKEN": "short"}, {"WINGBOX_TOKEN": "has spaces in it"},
+                {"WINGBOX_CONTROL_TIMEOUT_S": "0"}, {"WINGBOX_WATCHDOG_S": "nan"}):
+        with pytest.raises(ValueError):
+            ServiceSettings.from_env(bad)
