@@ -103,6 +103,7 @@ export async function request(method, path, body) {
     try { data = JSON.parse(text); } catch { data = text; }
   }
   if (!res.ok) {
+    if (res.status === 409) window.dispatchEvent(new Event("wingbox:conflict")); // maybe mastership
     const errors = parseErrors(data);
     const summary = errors.length
       ? errors.map((e) => (e.field ? `${e.field}: ${e.message}` : e.message)).join("; ")

@@ -9,6 +9,7 @@ import { setupMoveForms } from "./move.js";
 import { EncodersPanel } from "./encoders.js";
 import { SettingsPanel } from "./settings.js";
 import { TestsPanel } from "./tests_panel.js";
+import { ControlPanel } from "./control.js";
 import { LATCHED_MODES, snapshotFields as F } from "./fields.js";
 
 const STREAM_HZ = 30;
@@ -39,6 +40,7 @@ setupMoveForms(() => ui.latest ?? {});
 new EncodersPanel();
 const settings = new SettingsPanel();
 const tests = new TestsPanel();
+const control = new ControlPanel();
 setText($("#client-id"), `client ${clientId.slice(0, 8)}`);
 
 // -- connection and motion enabling ---------------------------------------------------------------
@@ -203,3 +205,4 @@ stream.start();
 setupViewer();
 settings.load();
 tests.load();
+control.refresh();

@@ -437,3 +437,31 @@ def test_without_the_token_a_command_shows_the_servers_401_message(page, console
     expect(page.locator("#conn-text")).to_have_text("Live", timeout=LIVE_TIMEOUT_MS)
     page.get_by_role("button", name="Zero all").click()
     expect(page.locator("#enc-msg")).to_contain_text("operator token")
+
+
+def test_a_second_operator_sees_who_holds_control_and_can_take_it_over(browser, page, console_server):
+    open_console(page, console_server)
+    page.get_by_role("button", name="Zero J1").click()  # takes control implicitly
+    expect(page.get_by_label("Holder of control")).to_have_text("this tab")
+    expect(page.get_by_role("button", name="Release control")).to_be_visible()
+
+    other_context = browser.new_context(viewport={"width": 1600, "height": 1200})
+    other_context.add_init_script("sessionStorage.setItem('wingbox.clientId', 'second-operator')")
+    try:
+        other = other_context.new_page()
+        open_console(other, console_server)
+        expect(other.get_by_label("Holder of control")).to_have_text("browser-tests")
+        other.get_by_role("button", name="Zero J1").click()
+        expect(other.locator("#enc-msg")).to_contain_text("browser-tests")  # the 409 names the holder
+        other.get_by_role("button", name="Take over control").click()
+        expect(other.get_by_label("Holder of control")).to_have_text("this tab")
+        expect(page.get_by_label("Holder of control")).to_have_text("second-operator", timeout=10_000)
+        page.get_by_role("button", name="Zero J1").click()
+        expect(page.locator("#enc-msg")).to_contain_text("second-operator")
+        other.get_by_role("button", name="Release control").click()
+        expect(other.get_by_label("Holder of control")).to_have_text("free")
+    finally:
+        other_context.close()
+    page.get_by_role("button", name="Zero J1").click()
+    expect(page.locator("#enc-msg")).to_have_text("J1 zeroed at the present pose.")
+    expect(page.get_by_label("Holder of control")).to_have_text("this tab")
