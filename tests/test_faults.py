@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import json
 import math
+import random
 import time
 
 import pytest
@@ -120,10 +121,11 @@ def test_each_fault_is_a_protective_stop_within_one_tick_and_reset_recovers(live
     peak = max(max(abs(v) for v in r[5]) for r in rec.rows) / DEG
     commanded = max(max(abs(v) for v in r[2]) for r in rec.rows) / DEG
     assert commanded <= LIMIT_DEG_S + 1e-9, commanded
+    assert peak <= LIMIT_DEG_S * 1.01, peak
     assert loop.running and loop.watchdog_trips == 1
     print(f"\nfaults: {len(INJECTIONS)} injected, {len(survived)} survived (protective stop, reset, moving "
           f"again); ticks from injection to stop: {dict(survived)}; peak joint speed {peak:.3f} deg/s "
-          f"(limit {LIMIT_DEG_S:g}, +{(peak / LIMIT_DEG_S - 1) * 100:.2f}%), commanded at most {commanded:.3f}")
+          f"(limit {LIMIT_DEG_S:g}, {(peak / LIMIT_DEG_S - 1) * 100:+.2f}%), commanded at most {commanded:.3f}")
 
 
 def test_joint_limits_are_never_crossed_and_speeds_stay_under_their_limit():
@@ -147,6 +149,7 @@ def test_joint_limits_are_never_crossed_and_speeds_stay_under_their_limit():
     assert peak_deg[0] <= upper[0] / DEG and peak_deg[3] <= upper[3] / DEG, peak_deg
     assert peak_deg[0] > 165.0 and peak_deg[3] > 75.0  # it really went up to the limits
     assert commanded <= LIMIT_DEG_S + 1e-9, commanded
+    assert speed <= LIMIT_DEG_S * 1.01, speed
     print(f"\njoint limits: joint 1 peaked at {peak_deg[0]:.3f} deg (hard limit {upper[0] / DEG:g}), joint 4 at "
           f"{peak_deg[3]:.3f} deg (limit {upper[3] / DEG:g}); peak speed {speed:.3f} deg/s, commanded at most "
           f"{commanded:.3f} (limit {LIMIT_DEG_S:g})")
@@ -159,6 +162,27 @@ def test_true_joint_speed_never_exceeds_its_limit_by_more_than_1_percent(live):
     peak = max(max(abs(v) for v in r[5]) for r in rec.rows) / DEG
     print(f"\nspeed: a jog at the {LIMIT_DEG_S:g} deg/s limit peaked at {peak:.3f} deg/s")
     assert peak <= LIMIT_DEG_S * 1.01
+
+
+def test_true_joint_speed_stays_within_1_percent_of_its_limit_under_tick_jitter():
+    """In simulated time with tick intervals jittered from 1 to 30 ms (deterministic per seed), as
+    this machine's stalls do to the live loop: the true speed stays within 1% of the limit."""
+    peaks = []
+    for seed in range(4):
+        rng = random.Random(seed)
+        lab = ideal_lab_at((0.0, 20.0, -30.0, 10.0))
+        cycle = ControlCycle(lab)
+        cycle.jog_joint([LIMIT_DEG_S * DEG, 0.0, 0.0, -LIMIT_DEG_S * DEG], 5.0)
+        t, peak = 0.0, 0.0
+        for _ in range(150):
+            interval = rng.choice([0.010] * 6 + [0.001, 0.003, 0.019, 0.030])
+            cycle.tick(t, cycle.period_s)
+            lab.step(interval)
+            t += interval
+            peak = max(peak, max(abs(v) for v in lab.arm.shaft_velocities_rad_s) / DEG)
+        peaks.append(peak)
+    assert max(peaks) <= LIMIT_DEG_S * 1.01, peaks
+    assert min(peaks) > LIMIT_DEG_S * 0.99  # it really ran at the limit
 
 
 def test_a_jog_whose_renewals_stop_ends_on_the_first_tick_after_its_timeout(live):
