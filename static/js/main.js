@@ -134,6 +134,7 @@ setInterval(() => {
   if (rateWindow.length > 4) rateWindow.shift();
   const [t0, n0] = rateWindow[0];
   if (now > t0) status.setStreamRate(((stream.messages - n0) * 1000) / (now - t0));
+  if (ui.connected && ui.latest) settings.follow(ui.latest.controller);
 }, 1000);
 
 // -- stop controls (always enabled: a stop is worth trying even with the stream down) ---------------

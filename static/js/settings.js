@@ -116,6 +116,26 @@ export class SettingsPanel {
     for (const [name, v] of Object.entries(settings)) this.readers[name]?.set(v);
   }
 
+  /** The settings in force (from the stream, about once a second): follow changes made elsewhere
+   * (another tab, a script, a test run) unless the operator is editing the form. */
+  follow(inForce) {
+    if (!inForce || !this.loaded || this.saving) return;
+    const changed = Object.keys(inForce).some((k) => JSON.stringify(inForce[k]) !== JSON.stringify(this.loaded[k]));
+    if (!changed) return;
+    if (this.dirty()) {
+      setText(this.msg, "The settings in force changed elsewhere; Reload to see them.");
+      return;
+    }
+    this.fill(inForce);
+    setText(this.msg, "Updated: the settings in force were changed elsewhere.");
+  }
+
+  /** Whether any field differs from the settings last loaded (the operator's unsaved edits). */
+  dirty() {
+    const ignore = [];
+    return Object.entries(this.readers).some(([name, r]) => JSON.stringify(r.get(ignore)) !== JSON.stringify(this.loaded?.[name]));
+  }
+
   /** PUT only what the operator changed: the server keeps the rest as they are in force. */
   async save() {
     const errors = [];
@@ -128,6 +148,7 @@ export class SettingsPanel {
     clearErrors(this.form);
     if (!Object.keys(changed).length) { setText(this.msg, "Nothing changed."); return; }
     setText(this.msg, "Saving…");
+    this.saving = true;
     try {
       const saved = await api.put("/api/controller", changed);
       if (saved && typeof saved === "object") this.fill(saved.settings ?? saved);
@@ -135,6 +156,8 @@ export class SettingsPanel {
     } catch (err) {
       showErrors(this.form, err.fieldErrors, err.message);
       setText(this.msg, "Not saved: see the messages beside the fields.");
+    } finally {
+      this.saving = false;
     }
   }
 }

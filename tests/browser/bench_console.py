@@ -61,7 +61,7 @@ def first_paint(browser, url: str, runs: int) -> dict:
     for _ in range(runs):
         context = browser.new_context(viewport={"width": 1600, "height": 1200})
         page = context.new_page()
-        page.goto(url + "/")
+        page.goto(url)
         page.wait_for_function("window.wingbox && window.wingbox.firstRenderAt !== null", timeout=15_000)
         live.append(page.evaluate("window.wingbox.firstRenderAt"))
         fcp.append(page.evaluate("(performance.getEntriesByName('first-contentful-paint')[0] || {}).startTime || null"))
@@ -73,7 +73,7 @@ def first_paint(browser, url: str, runs: int) -> dict:
 def open_live(browser, url: str):
     context = browser.new_context(viewport={"width": 1600, "height": 1200})
     page = context.new_page()
-    page.goto(url + "/")
+    page.goto(url)
     page.wait_for_function("window.wingbox && window.wingbox.stream.up && window.wingbox.latest", timeout=15_000)
     return context, page
 
@@ -149,8 +149,8 @@ def main(argv=None) -> int:
             sync_playwright() as pw:
         browser = launch_chromium(pw)
         try:
-            figures.update(first_paint(browser, server.url, args.runs))
-            context, page = open_live(browser, server.url)
+            figures.update(first_paint(browser, server.console_url, args.runs))
+            context, page = open_live(browser, server.console_url)
             figures.update(jog_latency(page, args.runs))
             figures.update(refresh_rate(page))
             if args.soak_s > 0:

@@ -321,9 +321,11 @@ def test_zero_encoders_then_move_to_a_point_and_see_it_arrive(page, console_serv
     # Clear path answers.
     page.get_by_role("button", name="Clear path").click()
     expect(page.locator("#path-msg")).to_have_text("Traced path cleared.")
-    # Put the settings back for the other tests.
+    # Put the settings back for the other tests, from outside the page: the panel follows.
     with console_server.client() as client:
         client.put("/api/controller", json={"gain": 0.01}).raise_for_status()
+    expect(gain).to_have_value("0.01", timeout=5_000)
+    expect(page.locator("#settings-msg")).to_contain_text("changed elsewhere")
 
 
 def test_lost_stream_turns_the_indicator_red_disables_motion_stops_the_jog_and_reconnects(page, console_server):
