@@ -231,36 +231,16 @@ def settings_from(values, base: ControllerSettings | None = None) -> ControllerS
 
 
 # -- pure helpers: one job each, each returns its result and what it did ----------------------------
-def least_squares_direction(J, e) -> Vec:
-    """J^T (J J^T)^-1 e (2.10); None-free: returns zeros if J J^T is singular."""
+def _gram_solve_direction(J, e, lam2: float, singular_below: float) -> Vec:
+    """J^T (J J^T + lam2 I)^-1 e by the 3x3 adjugate; zeros when the determinant is below
+    `singular_below` times the cube of the trace (a singular J J^T)."""
     m00, m01, m02, m11, m12, m22 = gram(J)
-    c00 = m11 * m22 - m12 * m12
-    c01 = m02 * m12 - m01 * m22
-    c02 = m01 * m12 - m02 * m11
-    det = m00 * c00 + m01 * c01 + m02 * c02
-    if det <= 1e-18 * (m00 + m11 + m22) ** 3:
-        return (0.0, 0.0, 0.0, 0.0)
-    c11 = m00 * m22 - m02 * m02
-    c12 = m01 * m02 - m00 * m12
-    c22 = m00 * m11 - m01 * m01
-    e0, e1, e2 = e
-    u0 = (c00 * e0 + c01 * e1 + c02 * e2) / det
-    u1 = (c01 * e0 + c11 * e1 + c12 * e2) / det
-    u2 = (c02 * e0 + c12 * e1 + c22 * e2) / det
-    r0, r1, r2 = J
-    return tuple(r0[i] * u0 + r1[i] * u1 + r2[i] * u2 for i in range(4))
-
-
-def damped_least_squares_direction(J, e, damping: float) -> Vec:
-    """J^T (J J^T + lambda^2 I)^-1 e: bounded joint speeds near a singularity (Buss 2004)."""
-    m00, m01, m02, m11, m12, m22 = gram(J)
-    lam2 = damping * damping
     m00, m11, m22 = m00 + lam2, m11 + lam2, m22 + lam2
     c00 = m11 * m22 - m12 * m12
     c01 = m02 * m12 - m01 * m22
     c02 = m01 * m12 - m02 * m11
     det = m00 * c00 + m01 * c01 + m02 * c02
-    if det <= 0.0:
+    if det <= singular_below * (m00 + m11 + m22) ** 3:
         return (0.0, 0.0, 0.0, 0.0)
     c11 = m00 * m22 - m02 * m02
     c12 = m01 * m02 - m00 * m12
@@ -270,7 +250,18 @@ def damped_least_squares_direction(J, e, damping: float) -> Vec:
     u1 = (c01 * e0 + c11 * e1 + c12 * e2) / det
     u2 = (c02 * e0 + c12 * e1 + c22 * e2) / det
     r0, r1, r2 = J
-    return tuple(r0[i] * u0 + r1[i] * u1 + r2[i] * u2 for i in range(4))
+    return (r0[0] * u0 + r1[0] * u1 + r2[0] * u2, r0[1] * u0 + r1[1] * u1 + r2[1] * u2,
+            r0[2] * u0 + r1[2] * u1 + r2[2] * u2, r0[3] * u0 + r1[3] * u1 + r2[3] * u2)
+
+
+def least_squares_direction(J, e) -> Vec:
+    """J^T (J J^T)^-1 e (2.10); zeros if J J^T is singular."""
+    return _gram_solve_direction(J, e, 0.0, 1e-18)
+
+
+def damped_least_squares_direction(J, e, damping: float) -> Vec:
+    """J^T (J J^T + lambda^2 I)^-1 e: bounded joint speeds near a singularity (Buss 2004)."""
+    return _gram_solve_direction(J, e, damping * damping, 0.0)
 
 
 def transpose_direction(J, e) -> Vec:

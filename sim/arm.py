@@ -209,15 +209,8 @@ class SimulatedArm:
         Stands in for placing the arm by hand before power-on; tests and benchmarks use it to
         start from a known pose.
         """
-        pose = finite_vector("pose_rad", pose_rad, JOINT_COUNT)
-        self._state[:] = 0.0
-        self._state[0::3] = pose
-        self._theta = list(pose)
-        self._ref = [0.0] * JOINT_COUNT
-        self._command = [0.0] * JOINT_COUNT
-        self._link = list(pose)
+        self._rest_at(finite_vector("pose_rad", pose_rad, JOINT_COUNT))
         self._count_base = list(self._raw_counts())
-        self.at_hard_stop = [False] * JOINT_COUNT
 
     def place_at(self, pose_rad) -> None:
         """Put the shafts at rest at `pose_rad`, the encoders counting on from where they were.
@@ -229,6 +222,9 @@ class SimulatedArm:
         for j in range(JOINT_COUNT):
             if not self._lower[j] <= pose[j] <= self._upper[j]:
                 raise InvalidInput(f"pose_rad[{j}]", f"{pose[j]!r} rad is beyond joint {j + 1}'s hard limits")
+        self._rest_at(pose)
+
+    def _rest_at(self, pose) -> None:
         self._state[:] = 0.0
         self._state[0::3] = pose
         self._theta = list(pose)
