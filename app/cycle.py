@@ -38,6 +38,11 @@ FAULT_KINDS = {
 }
 
 
+def _finite4(v) -> bool:
+    """All four values finite (x - x is NaN exactly for NaN and the infinities); cheap per tick."""
+    return v[0] - v[0] == 0.0 and v[1] - v[1] == 0.0 and v[2] - v[2] == 0.0 and v[3] - v[3] == 0.0
+
+
 class CommandRefused(InvalidInput):
     """A command that is well formed but not allowed now (e-stop latched, encoders not zeroed...)."""
 
@@ -98,7 +103,7 @@ class ControlCycle:
         if self.mode in ("estopped", "fault"):
             code = StatusCode.ESTOPPED if self.mode == "estopped" else StatusCode.FAULT
             return ZERO4, None, Status(code, self.fault_message or Status.of(code).message)
-        if not all(math.isfinite(v) for v in q):
+        if not _finite4(q):
             self.protective_stop(f"Encoder reading was not finite ({q!r}); the sensor or its wiring "
                                  "is suspect. Check the encoders, then reset.", "encoder_non_finite")
             return ZERO4, None, Status(StatusCode.FAULT, self.fault_message)
@@ -109,7 +114,7 @@ class ControlCycle:
             raise RuntimeError("injected fault: exception inside the control tick")
         out = self.controller.update(t, dt, q)
         v = out.velocity_rad_s
-        if not all(math.isfinite(x) for x in v):
+        if not _finite4(v):
             self.protective_stop(f"The controller produced a non-finite velocity ({v!r}); nothing was "
                                  "sent to the drives. Reset to continue.", "velocity_non_finite")
             return ZERO4, out, Status(StatusCode.FAULT, self.fault_message)

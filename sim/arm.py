@@ -139,12 +139,20 @@ class SimulatedArm:
 
         Clamped to the drives' own velocity limits (the controller keeps to lower ones).
         """
-        if len(command_rad_s) != JOINT_COUNT or not all(
-                isinstance(v, (int, float)) and math.isfinite(v) for v in command_rad_s):
+        try:
+            c0, c1, c2, c3 = command_rad_s
+            finite = bool not in (type(c0), type(c1), type(c2), type(c3))
+            v0, v1, v2, v3 = float(c0), float(c1), float(c2), float(c3)
+            # x - x is 0.0 for every finite float and NaN for NaN and the infinities.
+            finite = finite and v0 - v0 == 0.0 and v1 - v1 == 0.0 and v2 - v2 == 0.0 and v3 - v3 == 0.0
+        except (TypeError, ValueError):
+            finite = False
+        if not finite:
             finite_vector("velocity_command_rad_s", command_rad_s, JOINT_COUNT)  # raises, naming the value
             raise InvalidInput("velocity_command_rad_s", f"expected 4 finite numbers, got {command_rad_s!r}")
-        vmax = self._vmax
-        self._command = [min(max(float(command_rad_s[j]), -vmax[j]), vmax[j]) for j in range(JOINT_COUNT)]
+        m = self._vmax
+        self._command = [min(max(v0, -m[0]), m[0]), min(max(v1, -m[1]), m[1]),
+                         min(max(v2, -m[2]), m[2]), min(max(v3, -m[3]), m[3])]
 
     # -- time -----------------------------------------------------------------------------
     def step(self, dt: float) -> int:
@@ -172,7 +180,9 @@ class SimulatedArm:
         r0 = self._ref
         amax, cmd = self._amax, self._command
         span = n * h
-        r1 = [r0[j] + min(max(cmd[j] - r0[j], -amax[j] * span), amax[j] * span) for j in range(J)]
+        a0, a1, a2, a3 = amax[0] * span, amax[1] * span, amax[2] * span, amax[3] * span
+        r1 = [r0[0] + min(max(cmd[0] - r0[0], -a0), a0), r0[1] + min(max(cmd[1] - r0[1], -a1), a1),
+              r0[2] + min(max(cmd[2] - r0[2], -a2), a2), r0[3] + min(max(cmd[3] - r0[3], -a3), a3)]
         inputs[:3 * J] = self._state
         inputs[3 * J:4 * J] = r0
         inputs[4 * J:5 * J] = r1
