@@ -28,7 +28,10 @@ def _require_browser() -> None:
     pytest.skip(f"browser tests skipped: {missing}")
 
 
-@pytest.fixture(scope="session")
+# Package scope, not session: Playwright's sync API runs an event loop on the main thread while
+# the browser is open, which would break later tests that call asyncio.run(); and the server's
+# CPU is given back as soon as the browser tests are done.
+@pytest.fixture(scope="package")
 def console_server(tmp_path_factory):
     _require_browser()
     # No viser view here: in a headless Chromium without a GPU its software WebGL takes the
@@ -41,7 +44,7 @@ def console_server(tmp_path_factory):
         server.stop()
 
 
-@pytest.fixture(scope="session")
+@pytest.fixture(scope="package")
 def browser():
     _require_browser()
     from playwright.sync_api import sync_playwright
