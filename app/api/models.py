@@ -102,6 +102,8 @@ class ControllerUpdate(Strict):
     joint_limit_margin_deg: Number | None = Field(
         None, description=_SETTINGS_FIELDS["joint_limit_margin_deg"].description)
     joint_decel_deg_s2: Number | None = Field(None, description=_SETTINGS_FIELDS["joint_decel_deg_s2"].description)
+    joint_accel_limit_deg_s2: Number | None = Field(
+        None, description=_SETTINGS_FIELDS["joint_accel_limit_deg_s2"].description)
 
 
 # -- responses ------------------------------------------------------------------------------------

@@ -169,5 +169,5 @@ async def stream(websocket: WebSocket, hz: float = Query(30.0, ge=1.0, le=100.0,
             loop.call(_stop_if_jogging)  # the operator let go: stop now, not at the timeout
         try:
             await websocket.close()
-        except (RuntimeError, OSError):
+        except Exception:  # noqa: BLE001 -- the client already left (ClientDisconnected, WebSocketDisconnect...)
             pass

@@ -26,6 +26,15 @@ def test_put_changes_only_the_given_fields(client):
     assert client.get("/api/state").json()["controller"] == body
 
 
+def test_what_get_returns_put_accepts(client):
+    """A client may send back every field it read (the console's settings panel does)."""
+    settings = client.get("/api/controller").json()
+    settings["joint_accel_limit_deg_s2"] = 30.0
+    r = client.put("/api/controller", json=settings)
+    assert r.status_code == 200, r.text
+    assert r.json() == settings
+
+
 @pytest.mark.parametrize("payload,field", [
     ({"gain": 0.0}, "gain"),
     ({"gain": 2.0}, "gain"),
