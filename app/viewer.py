@@ -78,8 +78,8 @@ class ArmViewer:
         scene.set_up_direction("+z")
         # Frame the whole arm (20 in of reach, inches as scene units) from above and in front,
         # rather than viser's default close-up of the origin; the panel folds away.
-        server.initial_camera.position = (8.0, -30.0, 26.0)
-        server.initial_camera.look_at = (9.0, 0.0, 0.0)
+        server.initial_camera.position = (10.0, -19.0, 14.0)
+        server.initial_camera.look_at = (10.0, 0.0, 1.0)
         server.gui.configure_theme(control_layout="collapsible", control_width="small")
         scene.add_grid("/grid", width=48.0, height=48.0, cell_size=1.0, section_size=6.0, position=(0, 0, -0.51))
         scene.add_box("/base_plate", color=(190, 190, 195), dimensions=(44.0, 44.0, 0.5), position=(0.0, 0.0, -0.25))
