@@ -192,20 +192,26 @@ def _errors(rows, spec: str = ".1e") -> str:
     return " ".join(format(r["error_in"], spec) for r in rows)
 
 
+def servo_hold_std_in(seed: int, start_rad=BOUNCE_START_RAD, points: int = 200, settle_s: float = 60.0):
+    """3.3.2 in brief: hold the present tip under inverse-Jacobian control for `settle_s`, then
+    take a tracker point every 2 s; the per-axis std of those points (inches)."""
+    runner = OfflineRunner(seed=seed)
+    runner.start_at(start_rad)
+    runner.cycle.move_to(tip_position(NOMINAL, runner.cycle.q_rad))
+    runner.run(settle_s)
+    pts = []
+    for _ in range(points):
+        runner.run(2.0)
+        pts.append(runner.lab.measure(1)[0])
+    return np.std(pts, axis=0, ddof=1)
+
+
 def error_budget(seeds=(0, 1, 2)) -> str:
     from sim.arm import ArmConfig
 
     lines = ["servo steady state (3.3.2): hold, then a tracker point every 2 s, 200 points; std x, y, z (in)"]
     for seed in seeds:
-        runner = OfflineRunner(seed=seed)
-        runner.start_at(BOUNCE_START_RAD)
-        runner.cycle.move_to(tip_position(NOMINAL, runner.cycle.q_rad))
-        runner.run(60.0)
-        pts = []
-        for _ in range(200):
-            runner.run(2.0)
-            pts.append(runner.lab.measure(1)[0])
-        std = np.std(pts, axis=0, ddof=1)
+        std = servo_hold_std_in(seed)
         lines.append(f"  seed {seed}: {std[0]:.2e} {std[1]:.2e} {std[2]:.2e}   (Table 3.2: 3.39e-04 1.84e-04 1.19e-04)")
     lines.append("baseline (3.3.3): joint moves +22.5/0/-22.5/0 deg, 6 repeats; |mean error|, mean x-y std (in)")
     for seed in seeds[:2]:

@@ -9,11 +9,13 @@ import pytest
 
 from app.controller import ControllerSettings, StatusCode
 from app.cycle import CommandRefused
+from app.bench import servo_hold_std_in
 from app.offline import OfflineRunner
 from sim.arm import ArmConfig
 from sim.errors import InvalidInput
 from sim.kinematics import DEG, NOMINAL, condition_number, tip_and_jacobian, tip_position
 from sim.lab import SimulatedLab
+from sim.tracker import TABLE_3_1_STD_IN
 
 START = (20 * DEG, 40 * DEG, -60 * DEG, 0.0)  # bent, well away from the singularity (condition ~8)
 
@@ -445,19 +447,11 @@ def test_start_at_drives_the_joints_to_the_pose():
 # -- the error budget of issue 2 (order of magnitude, one seed each) ----------------------------------
 def test_servo_steady_state_std_is_of_the_order_of_table_3_2():
     """3.3.2: hold a target under inverse-Jacobian control, then a tracker point every 2 s."""
-    runner = OfflineRunner(seed=0)
-    runner.start_at(START)
-    runner.cycle.move_to(tip_position(NOMINAL, runner.cycle.q_rad))
-    runner.run(60.0)
-    points = []
-    for _ in range(200):
-        runner.run(2.0)
-        points.append(runner.lab.measure(1)[0])
-    std = np.std(points, axis=0, ddof=1)
+    std = servo_hold_std_in(seed=0, start_rad=START)
     table_3_2 = np.array([3.39e-4, 1.837e-4, 1.187e-4])
     assert np.all(std > 3e-5) and np.all(std < 1e-3), std  # ~1e-4 in per axis
     assert np.all(np.abs(np.log10(std / table_3_2)) < 0.5), std  # within ~3x of each figure
-    tracker = np.array(runner.lab.tracker.noise_std_in)
+    tracker = np.array(TABLE_3_1_STD_IN)
     assert np.all(std > 1.2 * tracker)  # the servo, not the tracker, dominates
 
 
