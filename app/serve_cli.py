@@ -66,8 +66,9 @@ def _serve(args) -> int:
     except UnsafeBinding as exc:
         raise SystemExit(f"wingbox serve: {exc}") from None
     # The control thread shares the interpreter with uvicorn and viser: a short switch interval
-    # hands it the GIL soon after its sleep ends (measured in `wingbox bench --live`).
-    sys.setswitchinterval(settings.switch_interval_s)
+    # hands it the GIL soon after its sleep ends (measured in `wingbox bench --live`). At most a
+    # tenth of the loop period, so a 1 kHz loop waits at most 0.1 ms for it.
+    sys.setswitchinterval(min(settings.switch_interval_s, 0.1 / settings.rate_hz))
     app = create_app(settings)
     auth = app.state.auth
     print(f"Wingbox console: {auth.console_url(f'http://{settings.host}:{settings.port}')}  (API docs at /docs)",
