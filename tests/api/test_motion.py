@@ -89,7 +89,20 @@ def test_hold_to_run_jog_stops_by_itself_when_renewals_stop(client):
     q1 = stopped["joints_deg"][0]
     time.sleep(0.4)
     q2 = client.get("/api/state").json()["joints_deg"][0]
-    assert abs(q2 - q1) < 0.3  # the drives' deceleration only, then the hold
+    assert abs(q2 - q1) < stopping_distance_deg(1, 5.0)  # the drives' deceleration only, then the hold
+
+
+def stopping_distance_deg(joint: int, speed_deg_s: float) -> float:
+    """How far a drive runs on after its command drops to zero: the acceleration-limited ramp
+    (v^2 / 2a) plus the velocity loop's lag (2 zeta / wn seconds at the ramp's end), plus a
+    few counts of hold jitter; from the lab arm's own drive model."""
+    from sim.arm import ArmConfig
+
+    cfg = ArmConfig.lab(0)
+    tuning = cfg.drives[joint - 1]
+    accel_deg_s2 = math.degrees(cfg.true.accel_limit_rad_s2[joint - 1]) / tuning.acceleration_gain_bound
+    lag_s = 2.0 * tuning.damping / (2.0 * math.pi * tuning.bandwidth_hz)
+    return speed_deg_s ** 2 / (2.0 * accel_deg_s2) + speed_deg_s * lag_s + 0.02
 
 
 def test_renewed_jog_keeps_moving(client):
