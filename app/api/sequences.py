@@ -95,17 +95,20 @@ async def get_run(run_id: RunId, runs: RunsDep) -> Any:
     return await run_in_threadpool(_lookup, runs.get, run_id)
 
 
+def _finished(runs: RunManager, run_id: str, fetch, what: str):
+    """fetch(run_id) for a finished run; 404 for an unknown id, 409 while it has no `what`."""
+    value = _lookup(fetch, run_id)
+    if value is None:
+        run = runs.get(run_id)
+        return error_json(409, f"run {run_id} has no {what}: it is {run.status}"
+                               + (f" ({run.error})" if run.error else ""), field="id")
+    return value
+
+
 @router.get("/api/runs/{run_id}/result", response_model=RunResult,
             summary="A finished run's result: summary, series and chart specs")
 async def get_result(run_id: RunId, runs: RunsDep) -> Any:
-    def fn():
-        result = _lookup(runs.result, run_id)
-        if result is None:
-            run = runs.get(run_id)
-            return error_json(409, f"run {run_id} has no result: it is {run.status}"
-                                   + (f" ({run.error})" if run.error else ""), field="id")
-        return result
-    return await run_in_threadpool(fn)
+    return await run_in_threadpool(_finished, runs, run_id, runs.result, "result")
 
 
 @router.get("/api/runs/{run_id}/data.csv", response_model=None,
@@ -113,16 +116,11 @@ async def get_result(run_id: RunId, runs: RunsDep) -> Any:
                              "description": "The result's series, one column each"}},
             summary="A finished run's series as CSV")
 async def get_csv(run_id: RunId, runs: RunsDep) -> Any:
-    def fn():
-        text = _lookup(runs.csv, run_id)
-        if text is None:
-            run = runs.get(run_id)
-            return error_json(409, f"run {run_id} has no data: it is {run.status}", field="id")
-        if not isinstance(text, str):
-            return text  # an error answer
-        return PlainTextResponse(text, media_type="text/csv", headers={
-            "Content-Disposition": f'attachment; filename="{run_id}.csv"'})
-    return await run_in_threadpool(fn)
+    text = await run_in_threadpool(_finished, runs, run_id, runs.csv, "data")
+    if not isinstance(text, str):
+        return text  # an error answer
+    return PlainTextResponse(text, media_type="text/csv", headers={
+        "Content-Disposition": f'attachment; filename="{run_id}.csv"'})
 
 
 @router.delete("/api/runs/{run_id}", response_model=Run, summary="Cancel a queued or running run")
